@@ -1,0 +1,5 @@
+"""`python -m dnpl` is the `dnpl` command."""
+
+from dnpl.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""The `dnpl` command line: subcommands, the error boundary, exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+
+from dnpl import __version__
+from dnpl.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, DnplError, render_error
+
+# Each module defines register(subparsers, common) adding its subcommands with
+# set_defaults(handler=...). Handlers import what they need lazily, so `dnpl --help` stays fast.
+COMMAND_MODULES = [
+    "dnpl.commands",
+    "dnpl.repl",
+    "dnpl.gbn.cli",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with our exit code for usage errors (2, as argparse) and no traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--traceback", action="store_true", help="show the Python traceback of an error (for bug reports)"
+    )
+    parser = _Parser(
+        prog="dnpl",
+        description="An interpreter for Deep Neural Programs: nif/nwhile, Gaussian Bayesian networks, a simulated rover.",
+        parents=[common],
+    )
+    parser.add_argument("--version", action="version", version=f"dnpl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # a part not built yet
+            if exc.name and name.startswith(exc.name):
+                continue
+            raise
+        module.register(sub, common)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script and of `python -m dnpl`."""
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 60_000))  # nested programs, recursive procedures
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(sys.stderr)
+        return 2
+    sources: dict[str, str] = {}
+    args.sources = sources  # filled by whatever reads a program, for caret rendering
+    try:
+        return int(handler(args) or 0)
+    except DnplError as err:
+        if args.traceback:
+            traceback.print_exc()
+        print(render_error(err, sources), file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # a bug in dnpl, not in the user's input
+        if args.traceback:
+            traceback.print_exc()
+        print(
+            f"dnpl: internal error: {type(exc).__name__}: {exc}\n"
+            "note: this is a bug in dnpl; run again with --traceback and report it",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL

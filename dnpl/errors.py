@@ -1,0 +1,178 @@
+"""One error hierarchy for every user-facing problem, and one renderer: `file:line:col: error: …`, the line, a caret."""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+# Exit codes (documented in the README).
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_USAGE = 2
+EXIT_STATIC = 3
+EXIT_RUNTIME = 4
+EXIT_INPUT = 5
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class Span:
+    """A place in a source file; 1-based line and column, end inclusive of the last character."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int | None = None
+    end_column: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One entry of a DNP-level traceback: a call made at `span` into procedure `name`."""
+
+    name: str
+    span: Span
+
+
+class DnplError(Exception):
+    """A problem the user can fix; rendered without a Python traceback."""
+
+    exit_code = EXIT_INTERNAL
+    severity = "error"
+
+    def __init__(
+        self,
+        message: str,
+        span: Span | None = None,
+        *,
+        notes: Iterable[str] = (),
+        source_line: str | None = None,
+    ):
+        super().__init__(message)
+        self.message = message
+        self.span = span
+        self.notes = list(notes)
+        self.source_line = source_line
+        self.frames: list[Frame] = []  # innermost call last
+
+    def __str__(self) -> str:
+        return f"{self.span}: {self.message}" if self.span else self.message
+
+
+class UsageError(DnplError):
+    """Bad command line: unknown option, value out of range."""
+
+    exit_code = EXIT_USAGE
+
+
+class InputError(DnplError):
+    """A file that cannot be used: missing, unreadable, not UTF-8, malformed CSV, bad values."""
+
+    exit_code = EXIT_INPUT
+
+
+class DnplSyntaxError(DnplError):
+    """The program does not parse."""
+
+    exit_code = EXIT_STATIC
+
+    def __init__(self, message: str, span: Span | None = None, *, incomplete: bool = False, **kw):
+        super().__init__(message, span, **kw)
+        self.incomplete = incomplete  # the parser ran out of input (the REPL asks for more)
+
+
+class StaticError(DnplError):
+    """A problem found without running: undefined name, arity, duplicate definition, bad import."""
+
+    exit_code = EXIT_STATIC
+
+
+class DnplRuntimeError(DnplError):
+    """A problem found while running: division by zero, NaN in a guard, the step bound, …"""
+
+    exit_code = EXIT_RUNTIME
+
+
+@dataclass
+class Diagnostic:
+    """A static finding that is not fatal (a warning) or is (an error), for `dnpl check`."""
+
+    severity: str
+    message: str
+    span: Span | None
+    notes: list[str] = field(default_factory=list)
+
+
+def did_you_mean(name: str, candidates: Iterable[str]) -> str | None:
+    """A 'did you mean' note for a misspelt name, or None."""
+    close = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
+    return f"did you mean '{close[0]}'?" if close else None
+
+
+def _source_line(span: Span, sources: Mapping[str, str]) -> str | None:
+    text = sources.get(span.file)
+    if text is None:
+        try:
+            text = Path(span.file).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+    lines = text.splitlines()
+    if 1 <= span.line <= len(lines):
+        return lines[span.line - 1]
+    if span.line == len(lines) + 1:
+        return ""
+    return None
+
+
+def render(
+    severity: str,
+    message: str,
+    span: Span | None,
+    *,
+    sources: Mapping[str, str] | None = None,
+    notes: Iterable[str] = (),
+    source_line: str | None = None,
+    frames: Iterable[Frame] = (),
+) -> str:
+    """The one-screen diagnostic: header, source line, caret under the span, notes, DNP call chain."""
+    sources = sources or {}
+    out = []
+    where = f"{span}: " if span else ""
+    out.append(f"{where}{severity}: {message}")
+    if span is not None:
+        line = source_line if source_line is not None else _source_line(span, sources)
+        if line is not None:
+            col = max(span.column, 1)
+            # Keep tabs so the caret lines up under tab-indented code.
+            prefix = "".join("\t" if ch == "\t" else " " for ch in line[: col - 1])
+            width = 1
+            if span.end_line == span.line and span.end_column and span.end_column >= col:
+                width = min(span.end_column - col + 1, max(len(line) - col + 1, 1))
+            out.append(f"    {line}")
+            out.append(f"    {prefix}^{'~' * (width - 1)}")
+    for note in notes:
+        out.append(f"note: {note}")
+    frames = list(frames)
+    if frames:
+        out.append("call chain (most recent call last):")
+        for fr in frames:
+            out.append(f"  {fr.span}: in call to {fr.name}()")
+    return "\n".join(out)
+
+
+def render_error(err: DnplError, sources: Mapping[str, str] | None = None) -> str:
+    """Render a DnplError with its notes and call chain."""
+    return render(
+        err.severity,
+        err.message,
+        err.span,
+        sources=sources,
+        notes=err.notes,
+        source_line=err.source_line,
+        frames=err.frames,
+    )

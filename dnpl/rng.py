@@ -1,0 +1,50 @@
+"""The one random generator of a run: numpy's PCG64 seeded by `--seed`, with a fast scalar normal."""
+
+from __future__ import annotations
+
+import secrets
+
+import numpy as np
+
+MAX_SEED = 2**63 - 1
+_BLOCK = 512
+
+
+def fresh_seed() -> int:
+    """A new seed for a run started without `--seed` (reported so the run can be replayed)."""
+    return secrets.randbelow(2**32)
+
+
+class Rng:
+    """Every random draw of a run comes from here; nothing in dnpl uses global random state.
+
+    `normal()` hands out standard normals drawn in blocks from the generator, so a scalar
+    draw costs a list step instead of a numpy call. `generator` is the same numpy Generator
+    for vectorised draws. Both are deterministic for a given seed and call sequence.
+    """
+
+    def __init__(self, seed: int):
+        if not 0 <= seed <= MAX_SEED:
+            raise ValueError(f"seed must be between 0 and {MAX_SEED}")
+        self.seed = seed
+        self.generator = np.random.Generator(np.random.PCG64(seed))
+        self._next = iter(()).__next__
+
+    def _refill(self) -> None:
+        self._next = iter(self.generator.standard_normal(_BLOCK).tolist()).__next__
+
+    def normal(self) -> float:
+        """One draw from N(0, 1)."""
+        try:
+            return self._next()
+        except StopIteration:
+            self._refill()
+            return self._next()
+
+    def gauss(self, mean: float, sigma: float) -> float:
+        """One draw from N(mean, sigma²); `sigma` is a standard deviation."""
+        return mean + sigma * self.normal()
+
+    def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
+        """One draw from U(low, high)."""
+        return float(self.generator.uniform(low, high))
