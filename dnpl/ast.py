@@ -177,3 +177,21 @@ class Program(Node):
 
 
 ZERO = Number(0.0)
+
+
+def walk(node: Node):
+    """Every node below and including `node`, without recursion."""
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        yield n
+        for value in vars(n).values():
+            if isinstance(value, Node):
+                stack.append(value)
+            elif isinstance(value, tuple):
+                stack.extend(v for v in value if isinstance(v, Node))
+
+
+def calls_any(node: Node, names) -> bool:
+    """Does `node` contain a call to one of `names`?"""
+    return any(isinstance(n, Call) and n.name in names for n in walk(node))

@@ -104,6 +104,7 @@ ROVER_FUNCTIONS = {
     "getPose": ((), "distance travelled in the current move (m), along the initial target vector", True),
     "getAngle": ((), "angle turned in the current turn (rad), in the motion's direction", True),
     "updateTargetLocations": ((), "finish the motion: record it, resample the remaining targets, go to the next", False),
+    "nextMotion": ((), "finish the motion and go to the next without resampling (the classic program)", False),
 }
 
 

@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "dnpl.commands",
     "dnpl.repl",
     "dnpl.gbn.cli",
+    "dnpl.rover.cli",
 ]
 
 
@@ -25,8 +26,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
+    # SUPPRESS: a subcommand's copy must not reset a --traceback given before the subcommand.
     common.add_argument(
-        "--traceback", action="store_true", help="show the Python traceback of an error (for bug reports)"
+        "--traceback", action="store_true", default=argparse.SUPPRESS,
+        help="show the Python traceback of an error (for bug reports)",
     )
     parser = _Parser(
         prog="dnpl",
@@ -36,25 +39,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dnpl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a part not built yet
-            if exc.name and name.startswith(exc.name):
-                continue
-            raise
-        module.register(sub, common)
+        importlib.import_module(name).register(sub, common)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script and of `python -m dnpl`."""
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 60_000))  # nested programs, recursive procedures
     parser = build_parser()
     args = parser.parse_args(argv)
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help(sys.stderr)
         return 2
+    args.traceback = getattr(args, "traceback", False)
     sources: dict[str, str] = {}
     args.sources = sources  # filled by whatever reads a program, for caret rendering
     try:

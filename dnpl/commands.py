@@ -35,9 +35,17 @@ def add_program_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-c", dest="code", metavar="CODE", help="run CODE given on the command line instead of a file")
 
 
-def register(sub, common) -> None:
+def add_run_options(p: argparse.ArgumentParser) -> None:
+    """The options of one run, shared by `dnpl run` and `dnpl sweep`: step bound and the rover's options."""
     from dnpl.evaluate import DEFAULT_MAX_STEPS
+    from dnpl.rover.session import add_options
 
+    p.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help=f"bound on the total number of loop iterations (default {DEFAULT_MAX_STEPS:,})")
+    add_options(p)
+
+
+def register(sub, common) -> None:
     run = sub.add_parser(
         "run",
         parents=[common],
@@ -46,12 +54,8 @@ def register(sub, common) -> None:
     )
     add_program_arguments(run)
     run.add_argument("--seed", type=seed_type, metavar="N", help="seed of the run's generator (default: a fresh one, reported)")
-    run.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
-                     help=f"bound on the total number of loop iterations (default {DEFAULT_MAX_STEPS:,})")
     run.add_argument("--trace", action="store_true", help="write one line per guard decision to stderr")
-    from dnpl.run import add_binding_options
-
-    add_binding_options(run)
+    add_run_options(run)
     run.set_defaults(handler=cmd_run)
 
     check = sub.add_parser(

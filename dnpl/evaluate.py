@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Callable, TextIO
 
@@ -18,6 +19,16 @@ Meaning = Callable[[State], float]
 
 DEFAULT_MAX_STEPS = 10_000_000
 MAX_CALL_DEPTH = 1000
+# Building and applying denotations recurses once or twice per level of nesting (syntax.MAX_NESTING
+# levels at most) and a few times per procedure call: the interpreter needs more than Python's
+# default 1000 frames.
+_RECURSION_LIMIT = 60_000
+
+
+def ensure_recursion_limit() -> None:
+    """Raise Python's recursion limit to what nested programs and recursive procedures need."""
+    if sys.getrecursionlimit() < _RECURSION_LIMIT:
+        sys.setrecursionlimit(_RECURSION_LIMIT)
 _INF = math.inf
 
 
@@ -57,6 +68,7 @@ class Runtime:
     binding: object = None  # e.g. the rover engine
 
     def __post_init__(self):
+        ensure_recursion_limit()
         self.budget = [self.max_steps]
         self.depth = 0
         for c in self.registry.constants.values():
@@ -275,7 +287,17 @@ class Compiler:
 
             return traced
 
+        rc = _const(g.right, self.rt.constants)
         if s2_const == 0.0:
+            if rc is not None:
+
+                def crisp_const(state):
+                    l = left(state)
+                    if not -_INF < l < _INF:
+                        raise bad_value(l, rc)
+                    return sign * (l - rc) - eps >= 0.0
+
+                return crisp_const
 
             def crisp(state):
                 l = left(state)
@@ -285,6 +307,17 @@ class Compiler:
                 return sign * (l - r) - eps >= 0.0
 
             return crisp
+        if s2_const is not None:
+            s2c = s2_const
+
+            def sampled_const(state):
+                l = left(state)
+                r = right(state)
+                if not (-_INF < l < _INF and -_INF < r < _INF):
+                    raise bad_value(l, r)
+                return check(sign * (l - r) - eps, s2c, normal)
+
+            return sampled_const
 
         def sampled(state):
             l = left(state)
@@ -366,7 +399,9 @@ class Compiler:
     def e_BinOp(self, node: ast.BinOp):
         op, span = node.op, node.span
         lf, rf = self.expr(node.left), self.expr(node.right)
-        lc, rc = _const(node.left, self.rt.constants), _const(node.right, self.rt.constants)
+        rc = _const(node.right, self.rt.constants)
+        if op in "+-*" and rc is not None and isinstance(node.left, ast.Var) and self._reads_state(node.left.name):
+            return self._var_op_const(node.left, op, rc)
         if op == "+":
             if rc is not None:
                 return lambda s: lf(s) + rc
@@ -403,6 +438,43 @@ class Compiler:
                 raise zero() from None
 
         return mod
+
+    def _reads_state(self, name: str) -> bool:
+        """A variable read straight from the state dict passed in (top-level global, or a local)."""
+        if self._is_local(name):
+            return True
+        return self.proc is None and name not in self.rt.constants
+
+    def _var_op_const(self, var: ast.Var, op: str, c: float) -> Meaning:
+        """x + c, x − c, x · c with the read of x inlined (the commonest expressions in loops)."""
+        slow = self.e_Var(var)  # raises the right error when x is missing
+        name = var.name
+        if op == "+":
+
+            def add(s):
+                try:
+                    return s[name] + c
+                except KeyError:
+                    return slow(s) + c
+
+            return add
+        if op == "-":
+
+            def sub(s):
+                try:
+                    return s[name] - c
+                except KeyError:
+                    return slow(s) - c
+
+            return sub
+
+        def mul(s):
+            try:
+                return s[name] * c
+            except KeyError:
+                return slow(s) * c
+
+        return mul
 
     def e_Call(self, node: ast.Call):
         return self.call(node, want_value=True)

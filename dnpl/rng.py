@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import secrets
 
-import numpy as np
-
 MAX_SEED = 2**63 - 1
 _BLOCK = 512
 
@@ -26,6 +24,8 @@ class Rng:
     def __init__(self, seed: int):
         if not 0 <= seed <= MAX_SEED:
             raise ValueError(f"seed must be between 0 and {MAX_SEED}")
+        import numpy as np  # here, so that `dnpl --help` does not pay for numpy
+
         self.seed = seed
         self.generator = np.random.Generator(np.random.PCG64(seed))
         self._next = iter(()).__next__

@@ -16,8 +16,9 @@ def decode(data: bytes, name: str) -> str:
         before = data[: exc.start]
         line = before.count(b"\n") + 1
         col = exc.start - (before.rfind(b"\n") + 1) + 1
+        shown = data.split(b"\n")[line - 1].decode("utf-8", errors="replace")
         raise InputError(f"{name} is not UTF-8 text (byte 0x{data[exc.start]:02x})", Span(name, line, col),
-                         source_line="") from None
+                         source_line=shown) from None
     return text.removeprefix("\ufeff")
 
 

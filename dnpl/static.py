@@ -53,8 +53,8 @@ class Checker:
             for stmt in program.body.body:
                 if isinstance(stmt, ast.Def):
                     self.define(stmt)
-        self.uses_rover = any(_calls(p.body, set(ROVER_FUNCTIONS)) for p in programs) or any(
-            _calls(d.body, set(ROVER_FUNCTIONS)) for d in self.procs.values()
+        self.uses_rover = any(ast.calls_any(p.body, set(ROVER_FUNCTIONS)) for p in programs) or any(
+            ast.calls_any(d.body, set(ROVER_FUNCTIONS)) for d in self.procs.values()
         )
         # Globals the main program (or a procedure with `global`) may assign, for reads in procedures.
         self.global_assigned = assigned_names(main.body)
@@ -281,21 +281,6 @@ class Checker:
             for name, span in scope.first_assign.items():
                 if name in scope.locals and name not in scope.reads:
                     self.warning(f"variable '{name}' is assigned but never read in {scope.proc.name}()", span)
-
-
-def _calls(node, names: set[str]) -> bool:
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ast.Call) and n.name in names:
-            return True
-        if isinstance(n, ast.Node):
-            for value in vars(n).values():
-                if isinstance(value, ast.Node):
-                    stack.append(value)
-                elif isinstance(value, tuple):
-                    stack.extend(v for v in value if isinstance(v, ast.Node))
-    return False
 
 
 def _returns_value(node) -> bool:

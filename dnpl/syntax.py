@@ -48,6 +48,7 @@ def _parser() -> Lark:
         postlex=_PostLex(),
         propagate_positions=True,
         maybe_placeholders=True,
+        cache=True,  # LALR tables kept in the temp folder: saves ~0.1 s per start
     )
 
 

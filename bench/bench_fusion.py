@@ -1,0 +1,160 @@
+"""Benchmark: wall/CPU time per 15 s simulated parking run, simulator alone vs with the UKF, and UKF stability.
+
+    .venv/bin/python bench/bench_fusion.py [--runs 40] [--stability-runs 2000] [--budget-s 0.12]
+                                           [--accuracy-runs 20]
+
+Exits 1 if simulator + UKF exceeds the per-run budget (CPU time: the machine is shared, and on
+an idle core wall time equals CPU time) or if any stability run fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+
+from dnpl.rng import Rng  # noqa: E402
+from dnpl.rover.fusion import DeadReckoning, UkfEstimator  # noqa: E402
+from dnpl.rover.robot import Perturbation, SimulatedRover, parking_script, run_script  # noqa: E402
+from dnpl.rover.scene import Scene, default_scene  # noqa: E402
+from dnpl.rover.sensors import SensorNoise  # noqa: E402
+
+RUN_S = 15.0  # simulated seconds per timed run
+
+
+def timed_runs(kind: str, runs: int) -> tuple[float, float]:
+    """(wall s, CPU s) per 15 s simulated run of the parking script; kind: sim, ukf or dr."""
+    scene = default_scene()
+    noise = SensorNoise.from_table()
+    script = parking_script()
+    script.append((0.0, 0.0, RUN_S - sum(d for _, _, d in script)))
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for seed in range(runs):
+        rover = SimulatedRover(scene, Rng(seed), Perturbation(actuator_noise=0.05))
+        ests = []
+        if kind == "ukf":
+            ests = [UkfEstimator(scene.start, noise)]
+        elif kind == "dr":
+            ests = [DeadReckoning(scene.start)]
+        run_script(rover, script, ests)
+        assert abs(rover.time - RUN_S) < 1e-9
+    return (time.perf_counter() - wall0) / runs, (time.process_time() - cpu0) / runs
+
+
+def stability(runs: int, seconds: float, seed: int) -> dict:
+    """Short runs with random perturbations and aggressive commands; counts filter failures."""
+    g = Rng(seed).generator
+    scene = Scene(obstacles=(), start=(0.0, 10.0, 0.0), goal=(0.0, 10.0, 0.0))
+    stats = {"runs": runs, "failures": 0, "jitter": 0, "eigen": 0, "max_heading_sigma_rad": 0.0}
+    segments = max(1, round(seconds / 0.5))
+    for run in range(runs):
+        as_std = bool(run % 2)
+        pert = Perturbation(
+            actuator_noise=g.uniform(0, 0.2), slip=g.uniform(0, 0.6), turn_skid=g.uniform(0, 0.6),
+            gyro_bias=g.uniform(-0.05, 0.05), start_noise=g.uniform(0, 0.1),
+        )
+        rover = SimulatedRover(scene, Rng(seed * 1_000_003 + run), pert, noise_as_std=as_std,
+                               check_collisions=False)
+        est = UkfEstimator(scene.start, SensorNoise.from_table(as_std))
+        try:
+            for _ in range(segments):
+                if g.uniform() < 0.3:
+                    rover.command(0.0, 0.0)
+                else:
+                    rover.command(g.uniform(-1.2, 1.2), g.uniform(-5.2, 5.2))
+                for _ in range(5):
+                    est.process(rover.advance(0.1))
+            P = est.ukf.P
+            ok = np.isfinite(est.ukf.x).all() and np.linalg.eigvalsh(0.5 * (P + P.T)).min() > -1e-9
+        except Exception as exc:  # any exception is a failure to report
+            print(f"run {run}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            ok = False
+        stats["failures"] += not ok
+        stats["jitter"] += est.ukf.sqrt.jitter_count
+        stats["eigen"] += est.ukf.sqrt.eigen_count
+        if ok:
+            stats["max_heading_sigma_rad"] = max(stats["max_heading_sigma_rad"], math.sqrt(est.ukf.P[2, 2]))
+    return stats
+
+
+ACCURACY_CASES = (
+    ("nominal, table as variances", Perturbation(), False, 0.5),
+    ("nominal, table as std devs", Perturbation(), True, 0.5),
+    ("actuator_noise 0.05", Perturbation(actuator_noise=0.05), False, 0.5),
+    ("slip 0.3 on patch over the spot", Perturbation(slip=0.3, slip_patch=(0.0, 0.0, 1.6, 1.3)), False, 0.5),
+    ("turn_skid 0.3", Perturbation(turn_skid=0.3), False, 0.5),
+    ("gyro_bias 0.01, 0.5 s stops", Perturbation(gyro_bias=0.01), False, 0.5),
+    ("gyro_bias 0.01, 1.5 s stops", Perturbation(gyro_bias=0.01), False, 1.5),
+)
+
+
+def accuracy(runs: int) -> None:
+    """RMS final estimation error (estimate − truth) on the open-loop parking script."""
+    from dnpl.rover.scene import wrap_angle
+
+    scene = default_scene()
+    print(f"final estimation error, RMS over {runs} seeds: position m / heading deg")
+    print(f"  {'case':34s} {'UKF':>16s} {'dead reckoning':>18s}")
+    for name, pert, as_std, pause in ACCURACY_CASES:
+        errs = []
+        for seed in range(runs):
+            rover = SimulatedRover(scene, Rng(seed), pert, noise_as_std=as_std)
+            ests = [UkfEstimator(scene.start, SensorNoise.from_table(as_std)), DeadReckoning(scene.start)]
+            run_script(rover, parking_script(pause_s=pause), ests)
+            tx, ty, tth = rover.true_pose
+            errs.append([(math.hypot(e.pose[0] - tx, e.pose[1] - ty), wrap_angle(e.pose[2] - tth)) for e in ests])
+        rms = np.sqrt(np.mean(np.square(errs), axis=0))  # (estimator, [pos, heading])
+        u, d = rms
+        print(f"  {name:34s} {u[0]:7.3f} / {math.degrees(u[1]):5.2f}°   {d[0]:7.3f} / {math.degrees(d[1]):5.2f}°")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=40, help="timed 15 s runs per configuration")
+    ap.add_argument("--stability-runs", type=int, default=2000)
+    ap.add_argument("--stability-s", type=float, default=2.0, help="simulated seconds per stability run")
+    ap.add_argument("--budget-s", type=float, default=0.12, help="CPU s allowed per 15 s run (sim + UKF)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--accuracy-runs", type=int, default=0, help="also print the estimation-error table")
+    args = ap.parse_args(argv)
+
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    timed_runs("ukf", 2)  # warm-up (imports, caches)
+    res = {kind: timed_runs(kind, args.runs) for kind in ("sim", "dr", "ukf")}
+    for kind, label in (("sim", "simulator alone"), ("dr", "simulator + dead reckoning"), ("ukf", "simulator + UKF")):
+        wall, cpu = res[kind]
+        print(f"{label:28s} wall {wall * 1e3:7.1f} ms  CPU {cpu * 1e3:7.1f} ms  per {RUN_S:.0f} s run")
+    ratio = res["ukf"][1] / res["sim"][1]
+    print(f"UKF / simulator CPU ratio     {ratio:.1f}×")
+    per_1000 = res["ukf"][1] * 1000 / 2
+    print(f"1000-run sweep on 2 cores      ≈ {per_1000:.0f} s (simulator + UKF only)")
+
+    t0 = time.perf_counter()
+    st = stability(args.stability_runs, args.stability_s, args.seed)
+    print(
+        f"stability: {st['runs']} runs × {args.stability_s:g} s, failures {st['failures']}, "
+        f"Cholesky jitter fallbacks {st['jitter']}, eigen fallbacks {st['eigen']}, "
+        f"max final heading σ {math.degrees(st['max_heading_sigma_rad']):.2f}° "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
+    if args.accuracy_runs:
+        accuracy(args.accuracy_runs)
+    bad = []
+    if res["ukf"][1] > args.budget_s:
+        bad.append(f"simulator + UKF takes {res['ukf'][1]:.3f} s CPU per run > budget {args.budget_s} s")
+    if st["failures"]:
+        bad.append(f"{st['failures']} stability runs failed")
+    for b in bad:
+        print("FAIL:", b, file=sys.stderr)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

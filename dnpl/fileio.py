@@ -1,0 +1,41 @@
+"""Atomic output: write beside the target, fsync, os.replace — a failed run never leaves a partial or clobbered file."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+from dnpl.errors import InputError
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    """Write `data` to `path` via a temporary file in the same folder; on failure `path` is untouched."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}': {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            try:
+                mode = os.stat(path).st_mode & 0o777  # keep the permissions of the file replaced
+            except OSError:
+                mode = 0o644
+            os.chmod(tmp, mode)
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError):
+            raise InputError(f"cannot write '{path}': {exc.strerror or exc}") from None
+        raise
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    """Write UTF-8 `text` to `path` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))

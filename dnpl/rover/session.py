@@ -1,0 +1,293 @@
+"""A rover run: options → scene, simulator, estimator, GBN, engine; then the judgement on the true pose."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from dnpl.errors import DnplRuntimeError, InputError, UsageError
+
+ROVER_OPTIONS = ("gbn", "log", "plot", "actuator_noise", "slip", "slip_patch", "turn_skid", "gyro_bias",
+                 "start_noise", "noise_as", "no_fusion", "max_sim_time")
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def _nonnegative(text: str) -> float:
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {text}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = _number(text)
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text}")
+    return value
+
+
+def _patch(text: str) -> tuple[float, float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError(f"expected X0,Y0,X1,Y1 (metres), got {text!r}")
+    x0, y0, x1, y1 = (_number(p) for p in parts)
+    if not (x0 < x1 and y0 < y1):
+        raise argparse.ArgumentTypeError(f"expected X0 < X1 and Y0 < Y1, got {text!r}")
+    return (x0, y0, x1, y1)
+
+
+def _positive(text: str) -> float:
+    value = _number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def add_options(parser: argparse.ArgumentParser) -> None:
+    """The rover options of `dnpl run` (and `dnpl sweep`); all perturbations default to 0 (off)."""
+    from dnpl.rover.engine import DEFAULT_MAX_SIM_TIME_S
+
+    g = parser.add_argument_group("rover (used when the program calls rover functions, or with --rover)")
+    g.add_argument("--rover", action="store_true", help="bind the simulated rover even if the program calls no rover function")
+    g.add_argument("--gbn", metavar="FILE", help="GBN file of the motions (default: NAME.gbn.csv beside NAME.dnp)")
+    g.add_argument("--json", action="store_true", help="print one JSON object with the outcome on stdout")
+    g.add_argument("--log", metavar="FILE.csv", help="write the trajectory: time, true and estimated pose, command, motion")
+    g.add_argument("--plot", metavar="FILE.png", help="draw the scene with the true and the estimated path")
+    g.add_argument("--actuator-noise", type=_nonnegative, default=0.0, metavar="G",
+                   help="per-motion wheel gain noise, standard deviation as a fraction (plus an offset of G·0.05 m/s)")
+    g.add_argument("--slip", type=_fraction, default=0.0, metavar="S",
+                   help="fraction of wheel speed lost on slippery ground, 0 ≤ S < 1 (whole floor, or --slip-patch)")
+    g.add_argument("--slip-patch", type=_patch, metavar="X0,Y0,X1,Y1", help="the slippery rectangle (metres)")
+    g.add_argument("--turn-skid", type=_fraction, default=0.0, metavar="K",
+                   help="unmodelled rotation slip: the body turns (1−K)× what the wheels imply")
+    g.add_argument("--gyro-bias", type=_number, default=0.0, metavar="B", help="gyro bias, rad/s")
+    g.add_argument("--start-noise", type=_nonnegative, default=0.0, metavar="D",
+                   help="initial pose error: N(0, D²) in x, y (m) and θ (rad)")
+    g.add_argument("--noise-as", choices=("variance", "std"), default="variance",
+                   help="read the paper's sensor table as variances (default) or standard deviations")
+    g.add_argument("--no-fusion", action="store_true", help="estimate the pose from the encoders alone (dead reckoning)")
+    g.add_argument("--max-sim-time", type=_positive, default=DEFAULT_MAX_SIM_TIME_S, metavar="S",
+                   help=f"bound on simulated time, seconds (default {DEFAULT_MAX_SIM_TIME_S:g})")
+
+
+def rover_options_given(args) -> list[str]:
+    """The rover options set away from their defaults (an error for programs without the rover)."""
+    defaults = {"actuator_noise": 0.0, "slip": 0.0, "turn_skid": 0.0, "gyro_bias": 0.0, "start_noise": 0.0,
+                "noise_as": "variance", "no_fusion": False}
+    given = []
+    for name in ROVER_OPTIONS:
+        value = getattr(args, name, None)
+        if name in defaults:
+            if value != defaults[name]:
+                given.append(name)
+        elif name != "max_sim_time" and value is not None:
+            given.append(name)
+    return ["--" + n.replace("_", "-") for n in given]
+
+
+def default_gbn_path(program_file: str) -> Path | None:
+    """NAME.gbn.csv beside NAME.dnp."""
+    if program_file.startswith("<"):
+        return None
+    p = Path(program_file)
+    return p.with_name(p.stem + ".gbn.csv")
+
+
+@dataclass
+class Outcome:
+    """How a parking run ended, judged on the true pose."""
+
+    success: bool
+    collision: bool
+    reason: str
+    final_pose: tuple
+    estimated_pose: tuple
+    pose_error: tuple
+    sim_time: float
+    resamples: int
+    targets: list
+    executed: list
+
+    def as_dict(self) -> dict:
+        x, y, th = self.final_pose
+        ex, ey, eth = self.estimated_pose
+        dl, dt, dh = self.pose_error
+        return {
+            "success": self.success,
+            "collision": self.collision,
+            "reason": self.reason,
+            "final_pose": {"x": x, "y": y, "theta": th},
+            "estimated_pose": {"x": ex, "y": ey, "theta": eth},
+            "pose_error": {"longitudinal": dl, "lateral": dt, "heading": dh},
+            "sim_time": self.sim_time,
+            "resamples": self.resamples,
+            "targets": self.targets,
+            "executed": self.executed,
+        }
+
+
+class RoverSession:
+    """Everything a rover run needs, built from the command-line options."""
+
+    def __init__(self, args, program_file: str, rng, gbn=None):
+        from dnpl.rover.engine import Driver, Engine
+        from dnpl.rover.fusion import make_estimator
+        from dnpl.rover.robot import Perturbation, SimulatedRover
+        from dnpl.rover.scene import default_scene
+
+        self.scene = default_scene()
+        try:
+            self.perturbation = Perturbation(
+                actuator_noise=args.actuator_noise, slip=args.slip, slip_patch=args.slip_patch,
+                turn_skid=args.turn_skid, gyro_bias=args.gyro_bias, start_noise=args.start_noise,
+            )
+        except UsageError:
+            raise
+        self.gbn = gbn if gbn is not None else load_gbn(args, program_file)
+        self.rover = SimulatedRover(self.scene, rng, self.perturbation, noise_as_std=args.noise_as == "std")
+        self.fusion = not args.no_fusion
+        self.estimator = make_estimator(self.scene.start, self.rover.noise, fusion=self.fusion)
+        keep_log = bool(getattr(args, "log", None) or getattr(args, "plot", None))
+        self.driver = Driver(self.rover, self.estimator, max_sim_time_s=args.max_sim_time, keep_log=keep_log)
+        self.driver.stop(None)  # stand still first: zero-velocity updates calibrate the gyro bias
+        self.engine = Engine(self.gbn, self.driver, rng)
+
+    def bind(self, rt) -> None:
+        """Put the rover builtins into the run's registry and the GBN's variables into its state."""
+        for builtin in self.engine.builtins():
+            rt.registry.add(builtin)
+        rt.globals.update(self.engine.variables())
+        rt.binding = self
+
+    def outcome(self) -> Outcome:
+        self.engine.finish()
+        scene, rover = self.scene, self.rover
+        pose = rover.true_pose
+        final = (pose[0], pose[1], math.atan2(math.sin(pose[2]), math.cos(pose[2])))
+        err = scene.pose_error(final)
+        collision = rover.collided
+        if collision:
+            t, where = rover.first_collision
+            what = "the curb" if scene.hits_curb(where) else "an obstacle"
+            reason = f"collision with {what} at t={t:.1f} s"
+        elif scene.parked(final):
+            reason = "parked within tolerance"
+        else:
+            dl, dt, dh = err
+            misses = []
+            if abs(dl) > scene.tol_long_m:
+                misses.append(f"longitudinal error {dl:+.3f} m")
+            if abs(dt) > scene.tol_lat_m:
+                misses.append(f"lateral error {dt:+.3f} m")
+            if abs(dh) > scene.tol_heading_rad:
+                misses.append(f"heading error {math.degrees(dh):+.1f}°")
+            reason = "not parked: " + ", ".join(misses)
+        success = not collision and scene.parked(final)
+        return Outcome(success, collision, reason, final, tuple(self.estimator.pose), err, rover.time,
+                       self.engine.resamples, list(self.engine.targets), list(self.engine.executed))
+
+    def describe_pose(self) -> str:
+        """The true and the estimated pose (for the REPL's :pose)."""
+        tx, ty, tth = self.rover.true_pose
+        ex, ey, eth = self.estimator.pose
+        m = self.engine.motion
+        where = f"motion {m.index + 1} of {len(self.gbn.nodes)} ({self.gbn.nodes[m.index]})" if m else "all motions done"
+        return (f"true      x={tx:.3f} m  y={ty:.3f} m  theta={math.degrees(tth):.1f} deg\n"
+                f"estimate  x={ex:.3f} m  y={ey:.3f} m  theta={math.degrees(eth):.1f} deg\n"
+                f"t={self.rover.time:.1f} s, {where}")
+
+
+def bind_repl_rover(rt, gbn_path: str | None = None) -> "RoverSession":
+    """Bind a fresh simulated rover (nominal conditions, UKF) to a REPL runtime, using its generator."""
+    parser = argparse.ArgumentParser(add_help=False)
+    add_options(parser)
+    args = parser.parse_args([] if gbn_path is None else ["--gbn", gbn_path])
+    if gbn_path is None:
+        default = Path("programs") / "parking.gbn.csv"
+        if not default.is_file():
+            raise InputError("the rover needs a GBN: give --gbn FILE (no programs/parking.gbn.csv here)")
+        args.gbn = str(default)
+    session = RoverSession(args, "<repl>", rt.rng)
+    session.bind(rt)
+    return session
+
+
+def load_gbn(args, program_file: str):
+    """The GBN given by --gbn, else NAME.gbn.csv beside the program."""
+    from dnpl.gbn.files import read_gbn
+
+    path = getattr(args, "gbn", None)
+    if path is None:
+        default = default_gbn_path(program_file)
+        if default is None or not default.is_file():
+            where = f"{default} beside the program" if default else "beside the program"
+            raise InputError(f"no GBN for {program_file}: expected {where}, or give --gbn FILE")
+        path = str(default)
+    return read_gbn(path)
+
+
+def check_program_against_gbn(linked, gbn, gbn_name: str) -> None:
+    """targetLocationK / sigmaK with K beyond the GBN's nodes, or an nwhile whose motion kind disagrees."""
+    from dnpl import ast
+    from dnpl.errors import StaticError
+
+    n = len(gbn.nodes)
+    for program in linked.modules + [linked.main]:
+        for node in ast.walk(program.body):
+            if isinstance(node, ast.Var):
+                for prefix in ("targetLocation", "sigma"):
+                    rest = node.name[len(prefix):]
+                    if node.name.startswith(prefix) and rest.isdigit() and int(rest) > n:
+                        raise StaticError(f"'{node.name}' has no motion: the GBN {gbn_name} has {n} nodes", node.span,
+                                          notes=[f"targetLocation1..{n} and sigma1..{n} are defined"])
+            elif isinstance(node, ast.NWhile):
+                _check_motion_kind(node, gbn, gbn_name)
+
+
+def _check_motion_kind(loop, gbn, gbn_name: str) -> None:
+    """`nwhile (… < targetLocationK …) { moving(); … }` needs node K to be a move (turning(): a turn)."""
+    from dnpl import ast
+    from dnpl.errors import StaticError
+
+    names = [e.name for e in (loop.guard.left, loop.guard.right) if isinstance(e, ast.Var)]
+    ks = [int(nm[len("targetLocation"):]) for nm in names
+          if nm.startswith("targetLocation") and nm[len("targetLocation"):].isdigit()]
+    calls = {s.call.name for s in loop.body.body if isinstance(s, ast.ExprStmt)}
+    kind = "move" if "moving" in calls else "turn" if "turning" in calls else None
+    for k in ks:
+        if kind and 1 <= k <= len(gbn.nodes) and gbn.nodes[k - 1].motion_type != kind:
+            raise StaticError(
+                f"this loop drives a {kind} towards targetLocation{k}, but node {k} of the GBN {gbn_name} "
+                f"is a {gbn.nodes[k - 1]}", loop.span,
+                notes=["the program's motion sequence and the GBN's rows must agree"])
+
+
+def write_log(path: str, log) -> None:
+    """The trajectory as CSV, written atomically."""
+    from dnpl.fileio import atomic_write_text
+
+    lines = ["time,true_x,true_y,true_theta,est_x,est_y,est_theta,v_cmd,omega_cmd,motion"]
+    for r in log:
+        lines.append(",".join(f"{v:.6g}" for v in (r.time_s, *r.true_pose, *r.est_pose, r.v_cmd, r.w_cmd)) + f",{r.motion}")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def require_no_rover_options(args) -> None:
+    given = rover_options_given(args)
+    if given:
+        raise UsageError(f"{', '.join(given)}: the program does not use the rover",
+                         notes=["rover options apply to programs that call moving(), getPose(), …, or with --rover"])
+
+
+__all__ = ["add_options", "RoverSession", "Outcome", "DnplRuntimeError"]

@@ -1,0 +1,1 @@
+run does-not-exist.dnp --seed 1

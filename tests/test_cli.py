@@ -1,0 +1,198 @@
+"""The `dnpl` command in a subprocess: options, inputs, the trace format, seeds, exit codes."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from dnpl import __version__
+
+TRACE_LINE = re.compile(
+    r"^(?P<file>.+?):(?P<line>\d+):(?P<col>\d+) (?P<kind>nif|nwhile|if|while) "
+    r"diff=(?P<diff>\S+) sigma2=(?P<sigma2>\S+) p=(?P<p>\S+) "
+    r"interval=\[(?P<q1>\S+), (?P<q2>\S+)\] sample=(?P<sample>\S+) -> (?P<outcome>then|else|loop|exit)$"
+)
+G6 = re.compile(r"^(-?inf|nan|-?\d(\.\d+)?(e[+-]\d\d+)?|-?\d+(\.\d+)?)$")  # what %.6g can print
+
+PROGRAM = """x := 0; a := 1;
+nif (x >= a, 0.16) y := 1 else y := 2;
+nwhile (x < a, 0.5) { x := x + 0.1 }
+if (x > 100) print(0);
+i = 0; while (i < 2) { i = i + 1 }
+print(x, y)
+"""
+
+
+def dnpl(*args: str, stdin: bytes = b"", cwd=None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONIOENCODING": "utf-8"}
+    return subprocess.run([sys.executable, "-m", "dnpl", *args], input=stdin, capture_output=True,
+                          cwd=cwd, env=env, timeout=60)
+
+
+def text(p: subprocess.CompletedProcess) -> tuple[str, str, int]:
+    return p.stdout.decode("utf-8"), p.stderr.decode("utf-8"), p.returncode
+
+
+@pytest.fixture
+def prog(tmp_path):
+    path = tmp_path / "prog.dnp"
+    path.write_text(PROGRAM, encoding="utf-8")
+    return path
+
+
+def test_version():
+    out, err, code = text(dnpl("--version"))
+    assert (out.strip(), code) == (f"dnpl {__version__}", 0)
+
+
+def test_help():
+    out, _, code = text(dnpl("--help"))
+    assert code == 0 and "usage: dnpl" in out and "run" in out
+
+
+def test_run_help():
+    out, _, code = text(dnpl("run", "--help"))
+    assert code == 0
+    for option in ("--seed", "--max-steps", "--trace", "--traceback", "-c"):
+        assert option in out
+    assert "10,000,000" in out  # the --max-steps default
+
+
+def test_no_command_is_usage():
+    assert dnpl().returncode == 2
+    _, err, code = text(dnpl("run"))
+    assert code == 2 and "no program given" in err
+
+
+def test_run_c():
+    assert text(dnpl("run", "-c", "print(1 + 2)")) == ("3\n", "", 0)
+
+
+def test_run_stdin():
+    assert text(dnpl("run", "-", stdin=b"x = 2; print(x * x)")) == ("4\n", "", 0)
+
+
+def test_run_file(prog):
+    out, err, code = text(dnpl("run", str(prog), "--seed", "1"))
+    assert code == 0 and err == "" and len(out.split()) == 2
+
+
+def test_missing_file(tmp_path):
+    out, err, code = text(dnpl("run", str(tmp_path / "nope.dnp")))
+    assert (out, code) == ("", 5)
+    assert err == f"error: cannot open program '{tmp_path / 'nope.dnp'}': no such file\n"
+
+
+def test_directory(tmp_path):
+    _, err, code = text(dnpl("run", str(tmp_path)))
+    assert code == 5 and "it is a directory" in err
+
+
+def test_non_utf8_file(tmp_path):
+    path = tmp_path / "latin1.dnp"
+    path.write_bytes(b"x := 1;\n// caf\xe9\n")
+    _, err, code = text(dnpl("run", str(path)))
+    assert code == 5
+    assert err.startswith(f"{path}:2:7: error: {path} is not UTF-8 text (byte 0xe9)")
+
+
+def test_empty_program(tmp_path):
+    path = tmp_path / "empty.dnp"
+    path.write_text("", encoding="utf-8")
+    assert text(dnpl("run", str(path))) == ("", "", 0)
+    assert text(dnpl("run", "-c", "")) == ("", "", 0)
+    assert text(dnpl("run", "-", stdin=b"// only a comment\n")) == ("", "", 0)
+
+
+@pytest.mark.parametrize("seed", ["abc", "1.5", "-1", str(2**63)])
+def test_bad_seed_is_usage(seed):
+    _, err, code = text(dnpl("run", "-c", "skip", "--seed", seed))
+    assert code == 2 and "--seed" in err and "Traceback" not in err
+
+
+def test_bad_max_steps_is_usage():
+    assert dnpl("run", "-c", "skip", "--max-steps", "0").returncode == 2
+
+
+def test_trace_format(prog):
+    out, err, code = text(dnpl("run", str(prog), "--seed", "7", "--trace"))
+    assert code == 0
+    first, *lines = err.splitlines()
+    assert first == "dnpl: seed=7"
+    kinds = set()
+    for ln in lines:
+        m = TRACE_LINE.match(ln)
+        assert m, ln
+        assert m["file"] == str(prog)
+        for k in ("diff", "sigma2", "p", "q1", "q2", "sample"):
+            assert G6.match(m[k]), (k, ln)
+            assert m[k] == format(float(m[k]), ".6g")
+        kinds.add(m["kind"])
+        if m["kind"] in ("nif", "if"):
+            assert m["outcome"] in ("then", "else")
+        else:
+            assert m["outcome"] in ("loop", "exit")
+    assert kinds == {"nif", "nwhile", "if", "while"}
+    nif = TRACE_LINE.match(lines[0])
+    assert (nif["line"], nif["col"], nif["diff"], nif["sigma2"], nif["p"]) == ("2", "1", "-1", "0.16", "0.00620967")
+    crisp = [TRACE_LINE.match(ln) for ln in lines if " if " in ln or " while " in ln]
+    assert all(m["sigma2"] == "0" and m["sample"] == "0" for m in crisp)
+    assert any(m["q1"] == "-inf" and m["q2"] == "inf" for m in crisp)  # a true crisp guard
+    assert any(m["q1"] == "inf" and m["q2"] == "-inf" for m in crisp)  # a false one: the empty interval
+
+
+def test_trace_file_names_for_c_and_stdin():
+    _, err, _ = text(dnpl("run", "-c", "nif (0 < 1, 1) skip", "--trace", "--seed", "1"))
+    assert err.splitlines()[1].startswith("<string>:1:1 nif diff=1 sigma2=1 p=0.841345 interval=[-1.40961, 1.40961] ")
+    _, err, _ = text(dnpl("run", "-", "--trace", "--seed", "1", stdin=b"\n  while (1 < 0) { skip }"))
+    assert err.splitlines()[1] == "<stdin>:2:3 while diff=-1 sigma2=0 p=0 interval=[inf, -inf] sample=0 -> exit"
+
+
+def test_same_seed_byte_identical(prog):
+    a = dnpl("run", str(prog), "--seed", "99", "--trace")
+    b = dnpl("run", str(prog), "--seed", "99", "--trace")
+    assert (a.stdout, a.stderr) == (b.stdout, b.stderr)
+
+
+def test_fresh_seed_is_reported_and_replays(prog):
+    p = dnpl("run", str(prog), "--trace")
+    err = p.stderr.decode()
+    m = re.match(r"dnpl: seed=(\d+)\n", err)
+    assert m, err
+    q = dnpl("run", str(prog), "--trace", "--seed", m[1])
+    assert (q.stdout, q.stderr) == (p.stdout, p.stderr)
+
+
+def test_no_trace_no_seed_line(prog):
+    assert dnpl("run", str(prog)).stderr == b""
+
+
+def test_errors_have_no_traceback_unless_asked():
+    _, err, code = text(dnpl("run", "-c", "print(1 / 0)"))
+    assert code == 4 and "Traceback" not in err
+    assert err == "<string>:1:11: error: division by zero\n    print(1 / 0)\n              ^\n"
+    _, err, code = text(dnpl("run", "-c", "print(1 / 0)", "--traceback"))
+    assert code == 4 and "Traceback" in err and "error: division by zero" in err
+
+
+@pytest.mark.parametrize("args, code", [
+    (["run", "-c", "print(1)"], 0),
+    (["run", "--bogus"], 2),
+    (["run", "-c", "x = (1"], 3),
+    (["run", "-c", "x = y"], 4),
+    (["run", "no/such/file.dnp"], 5),
+])
+def test_distinct_exit_codes(args, code):
+    p = dnpl(*args)
+    assert p.returncode == code, p.stderr
+    assert b"Traceback" not in p.stderr
+
+
+def test_max_steps_option():
+    _, err, code = text(dnpl("run", "-c", "i = 0; while (i < 10) { i = i + 1 }", "--max-steps", "9"))
+    assert code == 4 and "more than 9 loop iterations" in err
+    assert dnpl("run", "-c", "i = 0; while (i < 10) { i = i + 1 }", "--max-steps", "10").returncode == 0
