@@ -105,6 +105,10 @@ ROVER_FUNCTIONS = {
     "getAngle": ((), "angle turned in the current turn (rad), in the motion's direction", True),
     "updateTargetLocations": ((), "finish the motion: record it, resample the remaining targets, go to the next", False),
     "nextMotion": ((), "finish the motion and go to the next without resampling (the classic program)", False),
+    "motionCount": ((), "the number of motions (nodes) of the GBN", True),
+    "motionIsTurn": (("k",), "1 if motion k (1-based) is a turn, 0 if it is a move", True),
+    "motionTarget": (("k",), "the current target of motion k: the value of targetLocationK", True),
+    "motionVariance": (("k",), "the GBN's variance of motion k: the value of sigmaK", True),
 }
 
 

@@ -160,8 +160,16 @@ def render(
     frames = list(frames)
     if frames:
         out.append("call chain (most recent call last):")
-        for fr in frames:
-            out.append(f"  {fr.span}: in call to {fr.name}()")
+        i = 0
+        while i < len(frames):
+            j = i
+            while j + 1 < len(frames) and frames[j + 1] == frames[i]:
+                j += 1
+            shown = min(j - i + 1, 3)  # like Python: a recursion shows 3 frames, then a count
+            out.extend(f"  {frames[i].span}: in call to {frames[i].name}()" for _ in range(shown))
+            if j - i + 1 > shown:
+                out.append(f"  [the call above repeated {j - i + 1 - shown} more times]")
+            i = j + 1
     return "\n".join(out)
 
 

@@ -171,7 +171,7 @@ class Compiler:
 
     def s_Seq(self, node: ast.Seq):
         # [[S1; S2]](x) = [[S2]]([[S1]](x))
-        parts = tuple(self.stmt(s) for s in node.body if not isinstance(s, (ast.Skip, ast.Def, ast.Import, ast.Global)))
+        parts = tuple(self.stmt(s) for s in node.body if not isinstance(s, (ast.Skip, ast.Global)))
         if not parts:
             return _identity
         if len(parts) == 1:
@@ -605,11 +605,16 @@ def define_procedures(rt: Runtime, defs: list[ast.Def]) -> None:
         proc.body = Compiler(rt, proc).stmt(d.body)
 
 
+def top_level(body: ast.Seq) -> ast.Seq:
+    """A file's statements without its definitions and imports (those are hoisted / linked)."""
+    return ast.Seq(tuple(s for s in body.body if not isinstance(s, (ast.Def, ast.Import))), span=body.span)
+
+
 def compile_program(rt: Runtime, program: ast.Program) -> Denotation:
     """[[program]]: hoist its procedures, then build the denotation of its statements."""
     defs = [s for s in program.body.body if isinstance(s, ast.Def)]
     define_procedures(rt, defs)
-    return Compiler(rt).stmt(program.body)
+    return Compiler(rt).stmt(top_level(program.body))
 
 
 def run(rt: Runtime, program: ast.Program) -> State:

@@ -98,22 +98,20 @@ def cmd_help(session, line, start):
     out.append("statement cut short asks for more with '...> '. Write 'else' on the line where the")
     out.append("then-branch ends (or inside braces). A bare expression, or a call that returns a value,")
     out.append("prints its value. Ctrl-C cancels the current input, Ctrl-D ends the session.")
-    groups: dict[str, list] = defaultdict(list)
-    for b in registry.functions.values():
-        groups[b.group].append(b)
-    for group, builtins in groups.items():
-        out.append("")
-        title = "Builtins:" if group == "core" else f"{group.capitalize()} builtins:"
-        if group == "rover" and session.rt.binding is None:
-            title = "Rover builtins (need --rover or :rover on):"
-        out.append(title)
-        for b in builtins:
-            out.append(f"  {b.signature():<{w}}  {b.doc}")
-    if registry.constants:
-        out.append("")
-        out.append("Constants:")
-        for c in registry.constants.values():
-            out.append(f"  {c.name + ' = ' + format_number(c.value):<{w}}  {c.doc}")
+    from dnpl.reference import entries
+
+    titles = {"core": "Builtins:", "rover": "Rover builtins:", "constant": "Constants:"}
+    if session.rt.binding is None:
+        titles["rover"] = "Rover builtins (need --rover or :rover on):"
+    items = entries(registry)
+    w = max([w] + [len(e.signature) for e in items])
+    group = None
+    for e in items:
+        if e.group != group:
+            group = e.group
+            out.append("")
+            out.append(titles[group] if group in titles else f"Standard library, import {group.split()[1]};")
+        out.append(f"  {e.signature:<{w}}  {e.doc}")
     session.say("\n".join(out))
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from dnpl import ast
 from dnpl.builtins import ROVER_FUNCTIONS, core_registry
-from dnpl.evaluate import Compiler, Runtime, define_procedures
+from dnpl.evaluate import Compiler, Runtime, define_procedures, top_level
 from dnpl.modules import Linked, load_linked
 from dnpl.rng import Rng, fresh_seed
 
@@ -19,7 +19,7 @@ def install(rt: Runtime, linked: Linked):
     for name, (value, _span) in linked.constants.items():
         rt.constants[name] = value
     define_procedures(rt, linked.definitions())
-    return Compiler(rt).stmt(linked.main.body)
+    return Compiler(rt).stmt(top_level(linked.main.body))
 
 
 def uses_rover(linked: Linked) -> bool:

@@ -9,7 +9,7 @@ from dnpl import ast
 from dnpl.builtins import Registry, core_registry, is_binding_variable, ROVER_FUNCTIONS
 from dnpl.errors import DnplError, Diagnostic, Span, StaticError, did_you_mean, render
 from dnpl.evaluate import assigned_names, global_names
-from dnpl.modules import link
+from dnpl.modules import constant_value, link
 from dnpl.syntax import parse
 
 _CRISP = {">": lambda a, b: a > b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b, "<=": lambda a, b: a <= b}
@@ -60,6 +60,12 @@ class Checker:
         self.global_assigned = assigned_names(main.body)
         for d in self.procs.values():
             self.global_assigned |= global_names(d.body) & assigned_names(d.body)
+        # A file of procedures and constants is a module (stdlib/math.dnp): its constants are for importers.
+        self.module_like = all(
+            isinstance(st, (ast.Def, ast.Import, ast.Skip))
+            or (isinstance(st, ast.Assign) and constant_value(st.value, {c: 0.0 for c in self.constants}) is not None)
+            for st in main.body.body
+        )
         main_scope = _Scope(None)
         self.seq(main.body.body, main_scope, set(), set(), top=True)
         proc_scopes = [self.procedure(d) for d in self.procs.values()]
@@ -275,8 +281,9 @@ class Checker:
     def unused(self, main_scope: _Scope, proc_scopes: list[_Scope]) -> None:
         read_globally = main_scope.reads | self.global_reads
         for name, span in main_scope.first_assign.items():
-            if name not in read_globally and not is_binding_variable(name):
-                self.warning(f"variable '{name}' is assigned but never read", span)
+            if name in read_globally or is_binding_variable(name) or name in self.constants or self.module_like:
+                continue
+            self.warning(f"variable '{name}' is assigned but never read", span)
         for scope in proc_scopes:
             for name, span in scope.first_assign.items():
                 if name in scope.locals and name not in scope.reads:

@@ -46,5 +46,6 @@ class Case:
 
 
 def cases() -> list[Case]:
-    found = sorted(p for p in GOLDEN.rglob("*") if p.suffix in DEFAULT_CMD)
+    # Files whose name starts with "_" are modules that cases import, not cases themselves.
+    found = sorted(p for p in GOLDEN.rglob("*") if p.suffix in DEFAULT_CMD and not p.name.startswith("_"))
     return [Case(p) for p in found]

@@ -253,6 +253,13 @@ class Engine:
         else:
             self.driver.stop(None)
 
+    def _index(self, k: float) -> int:
+        """0-based index of motion k (1-based, a whole number within the GBN)."""
+        n = len(self.gbn.nodes)
+        if k != int(k) or not 1 <= k <= n:
+            raise DnplRuntimeError(f"no motion {k:g}: the GBN has motions 1 to {n}")
+        return int(k) - 1
+
     # --- builtins --------------------------------------------------------------------------------
 
     def builtins(self):
@@ -266,6 +273,10 @@ class Engine:
             "getAngle": lambda rt: self.measured("turn"),
             "updateTargetLocations": lambda rt: self.update_targets(rt.globals),
             "nextMotion": lambda rt: self.update_targets(rt.globals, resample=False),
+            "motionCount": lambda rt: float(len(self.gbn.nodes)),
+            "motionIsTurn": lambda rt, k: 1.0 if self.gbn.nodes[self._index(k)].motion_type == "turn" else 0.0,
+            "motionTarget": lambda rt, k: rt.globals[f"targetLocation{self._index(k) + 1}"],
+            "motionVariance": lambda rt, k: rt.globals[f"sigma{self._index(k) + 1}"],
         }
         return [
             Builtin(name, params, impl[name], doc, returns_value=value, group="rover")

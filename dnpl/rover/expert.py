@@ -4,9 +4,14 @@ The expert watches the real rover (the true pose) and drives seven motions — r
 reverse, turn right, reverse, turn right, reverse — choosing each from where the rover really
 is: a diagonal at about 45° (rover.md's plan), bent once by a small right turn, aims at a point
 F just in front of the spot; the last turn straightens up there (clear of the front car) and the
-last reverse ends at the spot's centre. Its preferences vary from run to run
-and it is a little imprecise, so later motions compensate for earlier ones. What is recorded is
-what the rover itself logs: the executed values measured on its fused estimate.
+last reverse ends at the spot's centre. Where it starts the diagonal varies from run to run and it
+is a little imprecise, so later motions compensate for earlier ones.
+
+What is recorded is each motion's executed value measured on the true pose (the simulator's
+ground truth, standing in for the lab's tracking of the demonstrations). Recording the rover's
+own fused estimate instead adds ~2 cm of encoder noise to every value: the learned coefficients
+shrink towards 0 (regression dilution) and parking.dnp then parked 85–92 % of nominal runs
+instead of 97–99 % (measured, 60–100 seeds).
 """
 
 from __future__ import annotations

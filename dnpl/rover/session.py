@@ -243,16 +243,20 @@ def check_program_against_gbn(linked, gbn, gbn_name: str) -> None:
     from dnpl.errors import StaticError
 
     n = len(gbn.nodes)
+    beyond = []
     for program in linked.modules + [linked.main]:
         for node in ast.walk(program.body):
             if isinstance(node, ast.Var):
                 for prefix in ("targetLocation", "sigma"):
                     rest = node.name[len(prefix):]
                     if node.name.startswith(prefix) and rest.isdigit() and int(rest) > n:
-                        raise StaticError(f"'{node.name}' has no motion: the GBN {gbn_name} has {n} nodes", node.span,
-                                          notes=[f"targetLocation1..{n} and sigma1..{n} are defined"])
+                        beyond.append(node)
             elif isinstance(node, ast.NWhile):
                 _check_motion_kind(node, gbn, gbn_name)
+    if beyond:
+        first = min(beyond, key=lambda v: (v.span.file, v.span.line, v.span.column))
+        raise StaticError(f"'{first.name}' has no motion: the GBN {gbn_name} has {n} nodes", first.span,
+                          notes=[f"targetLocation1..{n} and sigma1..{n} are defined"])
 
 
 def _check_motion_kind(loop, gbn, gbn_name: str) -> None:

@@ -1,0 +1,85 @@
+"""The parking targets of issue 4, measured: success rates over 100 seeds and the wall time of one run.
+
+    python bench/bench_parking.py [--runs 100]
+
+Prints, for parking.dnp and parking_classic.dnp, the success rate (Wilson 95 % interval) at nominal
+conditions and with --actuator-noise 0.05 and 0.10, and the wall time of one fresh
+`dnpl run programs/parking.dnp` process against `python -c pass` run the same way (the baseline: the
+interpreter's own start-up). Exits non-zero when a target fails: nominal parking.dnp ≥ 95 %,
+parking.dnp above parking_classic.dnp with actuator noise, one run under 2 s wall.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dnpl.cli import build_parser  # noqa: E402
+from dnpl.run import execute, link_program  # noqa: E402
+from dnpl.source import read_text  # noqa: E402
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def success_rate(program: str, options: list[str], runs: int) -> int:
+    args = build_parser().parse_args(["run", program, *options])
+    args.sources = {}
+    linked = link_program(program, read_text(program), args.sources)
+    return sum(execute(program, linked, args, 1000 + i, io.StringIO()).outcome.success for i in range(runs))
+
+
+def wall(cmd: list[str], repeat: int = 3) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=100)
+    n = ap.parse_args().runs
+    ok = True
+    rates = {}
+    for options in ([], ["--actuator-noise", "0.05"], ["--actuator-noise", "0.10"]):
+        for program in ("programs/parking.dnp", "programs/parking_classic.dnp"):
+            k = success_rate(str(ROOT / program), options, n)
+            lo, hi = wilson(k, n)
+            rates[(program, tuple(options))] = k
+            print(f"{program:30} {' '.join(options) or 'nominal':22} {k:4d}/{n}  {100 * k / n:5.1f} %  "
+                  f"[{100 * lo:.1f}, {100 * hi:.1f}]")
+    nominal = rates[("programs/parking.dnp", ())] / n
+    if nominal < 0.95:
+        print(f"FAIL: nominal parking.dnp {100 * nominal:.1f} % < 95 %")
+        ok = False
+    for noise in (("--actuator-noise", "0.05"), ("--actuator-noise", "0.10")):
+        if rates[("programs/parking.dnp", noise)] <= rates[("programs/parking_classic.dnp", noise)]:
+            print(f"FAIL: with {' '.join(noise)} parking.dnp is not above parking_classic.dnp")
+            ok = False
+    run = wall([sys.executable, "-m", "dnpl", "run", "programs/parking.dnp", "--seed", "1"])
+    base = wall([sys.executable, "-c", "pass"])
+    print(f"one `dnpl run programs/parking.dnp`: {run:.2f} s wall (best of 3); python start-up {base:.2f} s; "
+          f"ratio {run / base:.1f}")
+    if run >= 2.0:
+        print("FAIL: one run takes 2 s or more")
+        ok = False
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
