@@ -192,6 +192,20 @@ def walk(node: Node):
                 stack.extend(v for v in value if isinstance(v, Node))
 
 
+def statements(node: Node):
+    """Every statement nested in `node` through blocks, branches and loop bodies, without recursion."""
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        yield n
+        if isinstance(n, Seq):
+            stack.extend(reversed(n.body))
+        elif isinstance(n, NIf):
+            stack.extend(b for b in (n.orelse, n.then) if b is not None)
+        elif isinstance(n, NWhile):
+            stack.append(n.body)
+
+
 def calls_any(node: Node, names) -> bool:
     """Does `node` contain a call to one of `names`?"""
     return any(isinstance(n, Call) and n.name in names for n in walk(node))

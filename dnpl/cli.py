@@ -17,6 +17,8 @@ COMMAND_MODULES = [
     "dnpl.repl",
     "dnpl.gbn.cli",
     "dnpl.rover.cli",
+    "dnpl.sweep",
+    "dnpl.report",
 ]
 
 

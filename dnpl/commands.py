@@ -69,7 +69,7 @@ def register(sub, common) -> None:
     check.set_defaults(handler=cmd_check)
 
 
-def _program_source(args) -> tuple[str, str]:
+def program_source(args) -> tuple[str, str]:
     from dnpl.source import load_program_text
 
     if args.code is not None and args.file is not None:
@@ -84,12 +84,12 @@ def _program_source(args) -> tuple[str, str]:
 def cmd_run(args) -> int:
     from dnpl.run import run_program
 
-    name, text = _program_source(args)
+    name, text = program_source(args)
     return run_program(name, text, args)
 
 
 def cmd_check(args) -> int:
     from dnpl.static import check_program
 
-    name, text = _program_source(args)
+    name, text = program_source(args)
     return check_program(name, text, args.sources, sys.stderr)

@@ -77,40 +77,12 @@ class Runtime:
 
 def assigned_names(node: ast.Node) -> set[str]:
     """Every name assigned anywhere inside `node` (not looking into nested procedure definitions)."""
-    names: set[str] = set()
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ast.Assign):
-            names.add(n.name)
-        elif isinstance(n, ast.Seq):
-            stack.extend(n.body)
-        elif isinstance(n, ast.NIf):
-            stack.append(n.then)
-            if n.orelse is not None:
-                stack.append(n.orelse)
-        elif isinstance(n, ast.NWhile):
-            stack.append(n.body)
-    return names
+    return {s.name for s in ast.statements(node) if isinstance(s, ast.Assign)}
 
 
 def global_names(node: ast.Node) -> set[str]:
     """Names declared `global` anywhere inside a procedure body."""
-    names: set[str] = set()
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ast.Global):
-            names.update(n.names)
-        elif isinstance(n, ast.Seq):
-            stack.extend(n.body)
-        elif isinstance(n, ast.NIf):
-            stack.append(n.then)
-            if n.orelse is not None:
-                stack.append(n.orelse)
-        elif isinstance(n, ast.NWhile):
-            stack.append(n.body)
-    return names
+    return {name for s in ast.statements(node) if isinstance(s, ast.Global) for name in s.names}
 
 
 def _const(node: ast.Node, constants: dict) -> float | None:

@@ -291,18 +291,7 @@ class Checker:
 
 
 def _returns_value(node) -> bool:
-    stack = [node]
-    while stack:
-        n = stack.pop()
-        if isinstance(n, ast.Return) and n.value is not None:
-            return True
-        if isinstance(n, ast.Seq):
-            stack.extend(n.body)
-        elif isinstance(n, ast.NIf):
-            stack.extend(x for x in (n.then, n.orelse) if x is not None)
-        elif isinstance(n, ast.NWhile):
-            stack.append(n.body)
-    return False
+    return any(isinstance(s, ast.Return) and s.value is not None for s in ast.statements(node))
 
 
 def diagnose(name: str, text: str, sources: dict[str, str], registry: Registry | None = None) -> list[Diagnostic]:

@@ -341,11 +341,11 @@ def sweep_command(job: Job, runs: int, seed: int) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from dnpl.commands import _program_source
+    from dnpl.commands import program_source
     from dnpl.fileio import atomic_write_text
     from dnpl.rng import fresh_seed
 
-    name, text = _program_source(args)
+    name, text = program_source(args)
     job, rover = prepare(name, text, args)
     seed = args.seed if args.seed is not None else fresh_seed()
     workers = min(args.jobs or os.cpu_count() or 1, args.runs)

@@ -32,6 +32,16 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float] | None
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def newcombe_difference(s1: int, n1: int, s2: int, n2: int) -> tuple[float, float] | None:
+    """95 % interval for p1 − p2 of two independent proportions (Newcombe's hybrid score method, from Wilson)."""
+    w1, w2 = wilson(s1, n1), wilson(s2, n2)
+    if w1 is None or w2 is None:
+        return None
+    p1, p2 = s1 / n1, s2 / n2
+    d = p1 - p2
+    return (d - math.sqrt((p1 - w1[0]) ** 2 + (w2[1] - p2) ** 2), d + math.sqrt((w1[1] - p1) ** 2 + (p2 - w2[0]) ** 2))
+
+
 @dataclass
 class RunRecord:
     """What one run of a sweep left behind, small enough to send through a pipe.

@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from dnpl.errors import InputError, Span, did_you_mean
+from dnpl import source
 from dnpl.fileio import atomic_write_text
 from dnpl.gbn.model import GBN, MOTIONS, Node
 
@@ -47,25 +48,7 @@ class TraceFile:
 
 def read_text(path: str) -> str:
     """The file's text, decoded as UTF-8 (a BOM is dropped); InputError if missing, unreadable or not UTF-8."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except FileNotFoundError:
-        raise InputError(f"cannot read '{path}': no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"cannot read '{path}': it is a directory") from None
-    except OSError as exc:
-        raise InputError(f"cannot read '{path}': {exc.strerror or exc}") from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
-        bad_line = data.split(b"\n")[line - 1].decode("utf-8", errors="replace").rstrip("\r")
-        raise InputError(
-            f"not UTF-8: byte 0x{data[exc.start]:02x} cannot be decoded", Span(path, line, column), source_line=bad_line
-        ) from None
-    return text[1:] if text.startswith("\ufeff") else text
+    return source.read_text(path, "file")
 
 
 def _split(line: str) -> list[tuple[str, int]]:

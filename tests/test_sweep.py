@@ -1,0 +1,275 @@
+"""`dnpl sweep`: statistics against known probabilities, replay by seed, determinism over jobs, crashes, options."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import dnpl.cli
+from dnpl.sweep import Progress, options_argv
+from dnpl.sweep_stats import run_seed, wilson
+
+ROOT = Path(__file__).resolve().parent.parent
+PARKING = str(ROOT / "programs" / "parking.dnp")
+NIF_PI = "nif (0 < 1, 3.14159265) y = 1; else y = 0; print(y)"
+P_NIF_PI = 0.713687  # Φ(1/√π), the paper's worked example
+
+
+def dnpl_main(capsys, *argv):
+    """(exit code, stdout, stderr) of `dnpl ARGV` run in this process."""
+    try:
+        code = dnpl.cli.main(list(argv))
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def sweep_json(capsys, *argv):
+    code, out, err = dnpl_main(capsys, "sweep", *argv, "--json")
+    return code, json.loads(out), err
+
+
+def read_csv(path) -> list[dict]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+# ---------------------------------------------------------------- statistics
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson(5, 10)
+    assert (round(lo, 4), round(hi, 4)) == (0.2366, 0.7634)
+    lo, hi = wilson(0, 20)
+    assert lo == 0.0 and round(hi, 4) == 0.1611
+    lo, hi = wilson(20, 20)
+    assert hi == 1.0 and round(lo, 4) == 0.8389
+    assert wilson(0, 0) is None
+
+
+def test_run_seeds_are_documented_formula():
+    import numpy as np
+
+    assert run_seed(7, 3) == int(np.random.SeedSequence([7, 3]).generate_state(1, np.uint32)[0])
+    seeds = [run_seed(7, i) for i in range(100)]
+    assert len(set(seeds)) == 100 and all(0 <= s < 2**32 for s in seeds)
+    assert run_seed(8, 0) != run_seed(7, 0)
+
+
+def test_pure_frequency_matches_nif_probability(capsys):
+    n = 2000
+    code, d, _ = sweep_json(capsys, "-c", NIF_PI, "--runs", str(n), "--seed", "11", "--jobs", "2")
+    assert code == 0 and d["runs"] == n and d["completed"] == n and d["errors"] == []
+    freq = d["variables"]["y"]["mean"]
+    se = math.sqrt(P_NIF_PI * (1 - P_NIF_PI) / n)
+    assert abs(freq - P_NIF_PI) < 4 * se, (freq, P_NIF_PI, se)
+    assert d["printed"]["1"] == pytest.approx(freq) and d["printed"]["1"] + d["printed"]["0"] == pytest.approx(1)
+    s = d["variables"]["y"]
+    assert set(s) >= {"mean", "std", "min", "max", "q05", "q50", "q95"}
+    assert (s["min"], s["q05"], s["q50"], s["q95"], s["max"]) == (0, 0, 1, 1, 1)
+    assert s["std"] == pytest.approx(math.sqrt(freq * (1 - freq) * n / (n - 1)))
+
+
+def test_pure_summary_text(capsys):
+    code, out, _ = dnpl_main(capsys, "sweep", "-c", "x = 2; print(x)", "--runs", "3", "--seed", "1", "--jobs", "1")
+    assert code == 0
+    assert "runs completed: 3" in out and "1.0000  2" in out and "failed to run: 0" in out
+
+
+# ---------------------------------------------------------------- rover sweeps, replay, determinism
+
+
+def test_failed_parking_replays_exactly_with_dnpl_run(capsys, tmp_path):
+    out_csv = tmp_path / "runs.csv"
+    code, d, _ = sweep_json(capsys, PARKING, "--runs", "3", "--seed", "5", "--jobs", "2", "--slip", "0.3",
+                            "--out", str(out_csv))
+    assert code == 0
+    assert d["failed_seeds"], "a 30 % slip should make parkings fail"
+    rows = {int(r["seed"]): r for r in read_csv(out_csv)}
+    seed = d["failed_seeds"][0]
+    code, out, _ = dnpl_main(capsys, "run", PARKING, "--seed", str(seed), "--slip", "0.3", "--json")
+    assert code == 0
+    run = json.loads(out)
+    row = rows[seed]
+    assert run["success"] is False and row["success"] == "false"
+    assert row["collision"] == ("true" if run["collision"] else "false")
+    assert [float(row[k]) for k in ("x", "y", "theta")] == [run["final_pose"][k] for k in ("x", "y", "theta")]
+    assert [float(row[k]) for k in ("longitudinal", "lateral", "heading")] == \
+        [run["pose_error"][k] for k in ("longitudinal", "lateral", "heading")]
+    assert float(row["sim_time"]) == run["sim_time"] and row["reason"] == run["reason"]
+    assert int(row["seed"]) == run_seed(5, int(row["index"]))
+
+
+def test_jobs_1_and_2_give_identical_runs(capsys, tmp_path):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    common = [PARKING, "--runs", "6", "--seed", "3", "--actuator-noise", "0.1"]
+    code1, d1, _ = sweep_json(capsys, *common, "--jobs", "1", "--out", str(a))
+    code2, d2, _ = sweep_json(capsys, *common, "--jobs", "2", "--out", str(b))
+    assert code1 == code2 == 0
+    assert a.read_text() == b.read_text()
+    for key in ("successes", "collisions", "failed_seeds", "ci95", "pose_error"):
+        assert d1[key] == d2[key]
+    assert d1["jobs"] == 1 and d2["jobs"] == 2
+
+
+def test_rover_json_and_csv(capsys, tmp_path):
+    out_csv = tmp_path / "r.csv"
+    code, d, _ = sweep_json(capsys, PARKING, "--runs", "2", "--seed", "1", "--jobs", "2", "--out", str(out_csv))
+    assert code == 0
+    for key in ("runs", "errors", "seed", "successes", "success_rate", "ci95", "collisions", "failed_seeds",
+                "pose_error", "command"):
+        assert key in d
+    assert d["runs"] == 2 and d["seed"] == 1 and len(d["ci95"]) == 2 and d["ci95"][0] <= d["success_rate"] <= d["ci95"][1]
+    rows = read_csv(out_csv)
+    assert [int(r["index"]) for r in rows] == [0, 1]
+    assert list(rows[0]) == ["index", "seed", "success", "collision", "x", "y", "theta", "longitudinal", "lateral",
+                             "heading", "sim_time", "reason", "error"]
+    assert all(r["error"] == "" for r in rows)
+
+
+def test_fresh_seed_is_reported(capsys):
+    code, d, _ = sweep_json(capsys, "-c", "x = 1", "--runs", "2", "--jobs", "1")
+    assert code == 0 and isinstance(d["seed"], int) and f"--seed {d['seed']}" in d["command"]
+
+
+# ---------------------------------------------------------------- failures to run
+
+
+def test_crashed_worker_is_reported_with_its_seed(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("DNPL_SWEEP_CRASH_SEED_INDEX", "4")
+    out_csv = tmp_path / "c.csv"
+    code, d, err = sweep_json(capsys, "-c", NIF_PI, "--runs", "12", "--seed", "2", "--jobs", "2", "--out", str(out_csv))
+    assert code == 4
+    assert d["completed"] == 11
+    assert [(e["index"], e["seed"]) for e in d["errors"]] == [(4, run_seed(2, 4))]
+    assert "SIGKILL" in d["errors"][0]["message"]
+    rows = read_csv(out_csv)
+    assert len(rows) == 12 and "SIGKILL" in rows[4]["error"] and rows[5]["error"] == ""
+    assert "1 of 12 runs failed to run" in err
+
+
+def test_run_that_raises_is_reported(capsys):
+    prog = "nif (0 < 1, 1) y = 1; else y = 1/0;"  # the else branch (p ≈ 0.16) divides by zero
+    code, d, _ = sweep_json(capsys, "-c", prog, "--runs", "40", "--seed", "9", "--jobs", "2")
+    assert code == 4
+    assert d["errors"] and all("division by zero" in e["message"] for e in d["errors"])
+    assert d["completed"] + len(d["errors"]) == 40
+    for e in d["errors"]:
+        assert e["seed"] == run_seed(9, e["index"])
+
+
+# ---------------------------------------------------------------- errors before any run
+
+
+def test_syntax_error_is_one_message_exit_3(capsys):
+    code, out, err = dnpl_main(capsys, "sweep", "-c", "y = 1 +;", "--runs", "50", "--jobs", "2")
+    assert code == 3 and out == ""
+    assert err.count("error:") == 1
+
+
+@pytest.mark.parametrize("argv", [
+    ["-c", "x = 1"],  # --runs is required
+    ["-c", "x = 1", "--runs", "0"],
+    ["-c", "x = 1", "--runs", "2", "--jobs", "zero"],
+    ["-c", "x = 1", "--runs", "2", "--seed", "-1"],
+    ["-c", "x = 1", "--runs", "2", "--actuator-noise", "0.1"],  # rover option for a pure program
+    [PARKING, "--runs", "2", "--plot", "x.png"],  # every run would overwrite the same file
+    ["--runs", "2"],  # no program
+])
+def test_bad_options_exit_2(capsys, argv):
+    code, out, _ = dnpl_main(capsys, "sweep", *argv)
+    assert code == 2 and out == ""
+
+
+def test_options_argv_round_trip():
+    from dnpl.sweep import run_options
+    import argparse
+    from dnpl.commands import add_run_options
+
+    p = argparse.ArgumentParser()
+    add_run_options(p)
+    argv = ["--actuator-noise", "0.05", "--no-fusion", "--slip", "0.1", "--slip-patch", "0.0,0.0,1.5,0.6"]
+    opts = run_options(p.parse_args(argv))
+    assert options_argv(opts) == ["--actuator-noise", "0.05", "--slip", "0.1", "--slip-patch", "0.0,0.0,1.5,0.6",
+                                  "--no-fusion"]
+    assert run_options(p.parse_args(options_argv(opts))) == opts
+
+
+# ---------------------------------------------------------------- the progress bar and Ctrl-C
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_only_on_a_terminal():
+    quiet = io.StringIO()
+    p = Progress(10, quiet)
+    p(5), p(10), p.close()
+    assert quiet.getvalue() == ""
+    tty = _Tty()
+    p = Progress(10, tty)
+    p(10)
+    assert "10/10 runs" in tty.getvalue() and "runs/s" in tty.getvalue() and "left" in tty.getvalue()
+
+
+def test_ctrl_c_prints_partial_summary_exit_130():
+    proc = subprocess.Popen([sys.executable, "-m", "dnpl", "sweep", PARKING, "--runs", "400", "--seed", "1",
+                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+                            start_new_session=True)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and children.exists() and not children.read_text().strip():
+        time.sleep(0.1)  # wait for the workers, so the signal lands in the sweep, not in the imports
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+    out, err = proc.communicate(timeout=30)
+    out, err = out.decode(), err.decode()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "INTERRUPTED" in out and "interrupted after" in err
+    assert "success:" in out
+
+
+# ---------------------------------------------------------------- dnpl report
+
+
+def test_report_writes_table_commands_and_plot(capsys, tmp_path, monkeypatch):
+    from dnpl.report import CONDITIONS, CONTROLLERS
+
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / "new" / "report"
+    code, _, err = dnpl_main(capsys, "report", "--runs", "1", "--seed", "4", "--jobs", "2", "-o", str(out))
+    assert code == 0, err
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert (out / "success.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for row, *_ in CONDITIONS:
+        assert f"| {row} |" in md
+    assert "| condition | " + " | ".join(t for t, *_ in CONTROLLERS) + " |" in md
+    assert "`dnpl sweep programs/parking.dnp --runs 1 --seed 4 --no-fusion --slip 0.1`" not in md  # option order
+    assert "`dnpl sweep programs/parking.dnp --runs 1 --seed 4 --slip 0.1 --no-fusion`" in md
+    assert "`dnpl sweep programs/parking_classic.dnp --runs 1 --seed 4 --turn-skid 0.2`" in md
+    assert "Steady wheel slip is invisible" in md and "start pose error is unobservable" in md
+    cells = json.loads((out / "report.json").read_text())["cells"]
+    assert len(cells) == len(CONDITIONS) * len(CONTROLLERS)
+    # a cell of the report is the sweep its command names
+    cell = next(c for c in cells if c["controller"] == "classic" and c["condition"] == "turn skid 0.2")
+    code, d, _ = sweep_json(capsys, *cell["command"].split()[2:], "--jobs", "1")
+    assert code == 0 and d["successes"] == cell["successes"] and d["failed_seeds"] == cell["failed_seeds"]
+
+
+def test_report_without_programs_is_a_clear_error(capsys, tmp_path):
+    code, _, err = dnpl_main(capsys, "report", "--runs", "1", "--programs", str(tmp_path / "nope"),
+                             "-o", str(tmp_path / "r"))
+    assert code == 5 and "--programs DIR" in err and not (tmp_path / "r").exists()
