@@ -1,108 +1,35 @@
-"""The denotational evaluator (§3): every AST node becomes, once, a function State → State (or State → ℝ)."""
+"""The denotational evaluator (§3): every statement becomes, once, a function State → State."""
 
 from __future__ import annotations
 
 import math
-import sys
-from dataclasses import dataclass, field
-from typing import Callable, TextIO
+from typing import Callable
 
 from dnpl import ast
-from dnpl.builtins import Registry, core_registry
-from dnpl.errors import DnplRuntimeError, Frame, Span, StaticError, did_you_mean
+from dnpl.errors import DnplRuntimeError, StaticError
+from dnpl.expressions import ExpressionCompiler, const_value
 from dnpl.guard import DIFF, check, check_traced, fmt
-from dnpl.rng import Rng
+from dnpl.runtime import (  # noqa: F401 - the evaluator's public names
+    DEFAULT_MAX_STEPS,
+    MAX_CALL_DEPTH,
+    Denotation,
+    Procedure,
+    Return,
+    Runtime,
+    State,
+    assigned_names,
+    global_names,
+)
 
-State = dict  # variable name → float
-Denotation = Callable[[State], State]
-Meaning = Callable[[State], float]
-
-DEFAULT_MAX_STEPS = 10_000_000
-MAX_CALL_DEPTH = 1000
-# Building and applying denotations recurses once or twice per level of nesting (syntax.MAX_NESTING
-# levels at most) and a few times per procedure call: the interpreter needs more than Python's
-# default 1000 frames.
-_RECURSION_LIMIT = 60_000
-
-
-def ensure_recursion_limit() -> None:
-    """Raise Python's recursion limit to what nested programs and recursive procedures need."""
-    if sys.getrecursionlimit() < _RECURSION_LIMIT:
-        sys.setrecursionlimit(_RECURSION_LIMIT)
 _INF = math.inf
 
 
-class _Return(Exception):
-    """Unwinds a procedure body to its call with the returned value."""
+class Compiler(ExpressionCompiler):
+    """Turns statements into denotations for one run (the runtime is captured by the closures)."""
 
-    __slots__ = ("value",)
-
-    def __init__(self, value):
-        self.value = value
-
-
-@dataclass
-class Procedure:
-    """A procedure known to a run; its body is compiled once, after all names are known."""
-
-    name: str
-    params: tuple[str, ...]
-    node: ast.Def
-    locals: frozenset = frozenset()
-    globals: frozenset = frozenset()
-    body: Denotation | None = None
-
-
-@dataclass
-class Runtime:
-    """What one run owns: the state, the generator, the streams, the step bound, the builtins."""
-
-    rng: Rng
-    out: TextIO
-    trace: TextIO | None = None
-    max_steps: int = DEFAULT_MAX_STEPS
-    registry: Registry = field(default_factory=core_registry)
-    globals: State = field(default_factory=dict)
-    constants: dict = field(default_factory=dict)  # name → float (builtin and module constants)
-    procedures: dict = field(default_factory=dict)  # name → Procedure
-    binding: object = None  # e.g. the rover engine
-
-    def __post_init__(self):
-        ensure_recursion_limit()
-        self.budget = [self.max_steps]
-        self.depth = 0
-        for c in self.registry.constants.values():
-            self.constants.setdefault(c.name, c.value)
-
-
-def assigned_names(node: ast.Node) -> set[str]:
-    """Every name assigned anywhere inside `node` (not looking into nested procedure definitions)."""
-    return {s.name for s in ast.statements(node) if isinstance(s, ast.Assign)}
-
-
-def global_names(node: ast.Node) -> set[str]:
-    """Names declared `global` anywhere inside a procedure body."""
-    return {name for s in ast.statements(node) if isinstance(s, ast.Global) for name in s.names}
-
-
-def _const(node: ast.Node, constants: dict) -> float | None:
-    """The value of a constant expression known at compile time, else None."""
-    if isinstance(node, ast.Number):
-        return node.value
-    if isinstance(node, ast.Neg):
-        v = _const(node.operand, constants)
-        return None if v is None else -v
-    return None
-
-
-class Compiler:
-    """Turns AST nodes into denotations for one run (the runtime is captured by the closures)."""
-
-    def __init__(self, rt: Runtime, proc: Procedure | None = None):
-        self.rt = rt
-        self.proc = proc  # None at top level
-
-    # --- statements ------------------------------------------------------------------------
+    # A crisp `while` folds its comparison into the loop instead of calling guard()'s function;
+    # subclasses that observe every decision through guard() turn this off.
+    fold_crisp_loops = True
 
     def stmt(self, node: ast.Node) -> Denotation:
         return getattr(self, "s_" + type(node).__name__)(node)
@@ -125,12 +52,53 @@ class Compiler:
                 return state
 
             return assign_global
+        fused = self._assign_var_op_const(name, node.value, value)
+        if fused is not None:
+            return fused
 
         def assign(state):
             state[name] = value(state)
             return state
 
         return assign
+
+    def _assign_var_op_const(self, name: str, e: ast.Node, slow) -> Denotation | None:
+        """x := y + c (or − c, · c) in one step: the loop counters of every program."""
+        if not (isinstance(e, ast.BinOp) and e.op in "+-*" and isinstance(e.left, ast.Var)):
+            return None
+        c = const_value(e.right)
+        src = e.left.name
+        if c is None or not self._reads_state(src):
+            return None
+        if e.op == "+":
+
+            def assign_add(state):
+                try:
+                    state[name] = state[src] + c
+                except KeyError:
+                    state[name] = slow(state)  # raises the undefined-variable error
+                return state
+
+            return assign_add
+        if e.op == "-":
+
+            def assign_sub(state):
+                try:
+                    state[name] = state[src] - c
+                except KeyError:
+                    state[name] = slow(state)
+                return state
+
+            return assign_sub
+
+        def assign_mul(state):
+            try:
+                state[name] = state[src] * c
+            except KeyError:
+                state[name] = slow(state)
+            return state
+
+        return assign_mul
 
     def s_ExprStmt(self, node: ast.ExprStmt):
         call = self.call(node.call, want_value=False)
@@ -177,7 +145,7 @@ class Compiler:
         value = self.expr(node.value) if node.value is not None else None
 
         def ret(state):
-            raise _Return(value(state) if value is not None else None)
+            raise Return(value(state) if value is not None else None)
 
         return ret
 
@@ -197,41 +165,100 @@ class Compiler:
     def s_NWhile(self, node: ast.NWhile):
         # [[nwhile(l # r, σ²){S1}]](x) = ¬check·x + check·[[nwhile(l # r, σ²){S1}]]([[S1]](x))
         # The whole check is redone before every iteration.
-        decide = self.guard(node, ("loop", "exit"))
         body = self.stmt(node.body)
         budget = self.rt.budget
         max_steps = self.rt.max_steps
         span = node.span
 
+        def exceeded():
+            return DnplRuntimeError(f"step bound exceeded: more than {max_steps} loop iterations", span,
+                                    notes=["raise the bound with --max-steps N"])
+
+        if self.fold_crisp_loops and self.rt.trace is None and self._sigma2_constant(node) == 0.0:
+            # A crisp while: its check is the comparison itself, done here without a call.
+            diff, bad = self._diff(node.guard)
+
+            def while_crisp(state):
+                while True:
+                    d = diff(state)
+                    if not -_INF < d < _INF:
+                        raise bad(state)
+                    if d < 0.0:
+                        return state
+                    budget[0] -= 1
+                    if budget[0] < 0:
+                        raise exceeded()
+                    state = body(state)
+
+            return while_crisp
+        decide = self.guard(node, ("loop", "exit"))
+
         def nwhile(state):
             while decide(state):
                 budget[0] -= 1
                 if budget[0] < 0:
-                    raise DnplRuntimeError(
-                        f"step bound exceeded: more than {max_steps} loop iterations",
-                        span,
-                        notes=["raise the bound with --max-steps N"],
-                    )
+                    raise exceeded()
                 state = body(state)
             return state
 
         return nwhile
 
-    def guard(self, node, outcomes) -> Callable[[State], bool]:
-        """The check of a nif/nwhile/if/while as a function State → bool (sampled for σ² > 0)."""
-        g = node.guard
+    # --- the check ---------------------------------------------------------------------------
+
+    def _sigma2_constant(self, node) -> float | None:
+        """σ² when it is a literal (checked once, here), else None."""
+        s2 = const_value(node.sigma2)
+        if s2 is not None and not (0.0 <= s2 < _INF):
+            raise StaticError(f"the variance sigma2 must be finite and ≥ 0, not {fmt(s2)}", node.sigma2.span)
+        return s2
+
+    def _diff(self, g: ast.Guard):
+        """diff(l, r) of §3 as one function of the state, and the error for a non-finite side."""
         sign, eps = DIFF[g.op]
         left, right = self.expr(g.left), self.expr(g.right)
-        lspan, rspan, sspan = g.left.span, g.right.span, node.sigma2.span
-        s2_const = _const(node.sigma2, self.rt.constants)
-        if s2_const is not None and not (0.0 <= s2_const < _INF):
-            raise StaticError(f"the variance sigma2 must be finite and ≥ 0, not {fmt(s2_const)}", sspan)
-        sigma2 = self.expr(node.sigma2)
-        normal = self.rt.rng.normal
 
-        def bad_value(l, r):
-            which, span, v = ("left", lspan, l) if not (-_INF < l < _INF) else ("right", rspan, r)
-            return DnplRuntimeError(f"the {which} side of the guard is {fmt(v)}; a guard needs finite values", span)
+        def bad(state):
+            l, r = left(state), right(state)
+            if not -_INF < l < _INF:
+                return DnplRuntimeError(f"the left side of the guard is {fmt(l)}; a guard needs finite values", g.left.span)
+            if not -_INF < r < _INF:
+                return DnplRuntimeError(f"the right side of the guard is {fmt(r)}; a guard needs finite values", g.right.span)
+            return DnplRuntimeError(f"the difference of the guard's sides, {fmt(l)} − {fmt(r)}, overflows", g.span)
+
+        lv = g.left.name if isinstance(g.left, ast.Var) and self._reads_state(g.left.name) else None
+        rv = g.right.name if isinstance(g.right, ast.Var) and self._reads_state(g.right.name) else None
+        rc = const_value(g.right)
+        if lv is not None and rc is not None:
+
+            def diff_var_const(state):
+                try:
+                    return sign * (state[lv] - rc) - eps
+                except KeyError:
+                    return sign * (left(state) - rc) - eps
+
+            return diff_var_const, bad
+        if lv is not None and rv is not None:
+
+            def diff_var_var(state):
+                try:
+                    return sign * (state[lv] - state[rv]) - eps
+                except KeyError:
+                    return sign * (left(state) - right(state)) - eps
+
+            return diff_var_var, bad
+
+        def diff_any(state):
+            return sign * (left(state) - right(state)) - eps
+
+        return diff_any, bad
+
+    def guard(self, node, outcomes) -> Callable[[State], bool]:
+        """The check of a nif/nwhile/if/while as a function State → bool (sampled for σ² > 0)."""
+        diff, bad = self._diff(node.guard)
+        s2_const = self._sigma2_constant(node)
+        sigma2 = self.expr(node.sigma2)
+        sspan = node.sigma2.span
+        normal = self.rt.rng.normal
 
         def bad_sigma2(s2):
             return DnplRuntimeError(f"the variance sigma2 must be finite and ≥ 0, not {fmt(s2)}", sspan)
@@ -243,14 +270,13 @@ class Compiler:
             yes, no = outcomes
 
             def traced(state):
-                l = left(state)
-                r = right(state)
-                if not (-_INF < l < _INF and -_INF < r < _INF):
-                    raise bad_value(l, r)
+                d = diff(state)
+                if not -_INF < d < _INF:
+                    raise bad(state)
                 s2 = sigma2(state)
                 if not (0.0 <= s2 < _INF):
                     raise bad_sigma2(s2)
-                dec = check_traced(sign * (l - r) - eps, s2, normal)
+                dec = check_traced(d, s2, normal)
                 trace.write(
                     f"{where} diff={fmt(dec.diff)} sigma2={fmt(s2)} p={fmt(dec.p)} "
                     f"interval=[{fmt(dec.q1)}, {fmt(dec.q2)}] sample={fmt(dec.sample)} -> {yes if dec.taken else no}\n"
@@ -258,303 +284,35 @@ class Compiler:
                 return dec.taken
 
             return traced
-
-        rc = _const(g.right, self.rt.constants)
         if s2_const == 0.0:
-            if rc is not None:
-
-                def crisp_const(state):
-                    l = left(state)
-                    if not -_INF < l < _INF:
-                        raise bad_value(l, rc)
-                    return sign * (l - rc) - eps >= 0.0
-
-                return crisp_const
 
             def crisp(state):
-                l = left(state)
-                r = right(state)
-                if not (-_INF < l < _INF and -_INF < r < _INF):
-                    raise bad_value(l, r)
-                return sign * (l - r) - eps >= 0.0
+                d = diff(state)
+                if not -_INF < d < _INF:
+                    raise bad(state)
+                return d >= 0.0
 
             return crisp
         if s2_const is not None:
-            s2c = s2_const
 
             def sampled_const(state):
-                l = left(state)
-                r = right(state)
-                if not (-_INF < l < _INF and -_INF < r < _INF):
-                    raise bad_value(l, r)
-                return check(sign * (l - r) - eps, s2c, normal)
+                d = diff(state)
+                if not -_INF < d < _INF:
+                    raise bad(state)
+                return check(d, s2_const, normal)
 
             return sampled_const
 
         def sampled(state):
-            l = left(state)
-            r = right(state)
-            if not (-_INF < l < _INF and -_INF < r < _INF):
-                raise bad_value(l, r)
+            d = diff(state)
+            if not -_INF < d < _INF:
+                raise bad(state)
             s2 = sigma2(state)
             if not (0.0 <= s2 < _INF):
                 raise bad_sigma2(s2)
-            return check(sign * (l - r) - eps, s2, normal)
+            return check(d, s2, normal)
 
         return sampled
-
-    # --- expressions -----------------------------------------------------------------------
-
-    def expr(self, node: ast.Node) -> Meaning:
-        return getattr(self, "e_" + type(node).__name__)(node)
-
-    def e_Number(self, node: ast.Number):
-        c = node.value
-        return lambda state: c
-
-    def _is_local(self, name: str) -> bool:
-        return self.proc is not None and name in self.proc.locals
-
-    def e_Var(self, node: ast.Var):
-        name, span, rt = node.name, node.span, self.rt
-        if self._is_local(name):
-            proc = self.proc.name
-
-            def local(state):
-                try:
-                    return state[name]
-                except KeyError:
-                    raise DnplRuntimeError(
-                        f"local variable '{name}' is read before it is assigned in procedure {proc}()",
-                        span,
-                        notes=[f"{proc}() assigns '{name}', so '{name}' is local there; "
-                               f"declare `global {name};` to use the global variable"],
-                    ) from None
-
-            return local
-        if name in rt.constants:
-            c = rt.constants[name]
-            return lambda state: c
-        if self.proc is None:
-
-            def var(state):
-                try:
-                    return state[name]
-                except KeyError:
-                    raise self.undefined(name, span, state) from None
-
-            return var
-        g = rt.globals
-
-        def global_var(state):
-            try:
-                return g[name]
-            except KeyError:
-                raise self.undefined(name, span, g) from None
-
-        return global_var
-
-    def undefined(self, name: str, span: Span, state: State) -> DnplRuntimeError:
-        known = list(state) + list(self.rt.constants)
-        if self.proc is not None:
-            known += list(self.rt.globals)
-        hint = did_you_mean(name, known)
-        return DnplRuntimeError(f"undefined variable '{name}'", span, notes=[hint] if hint else [])
-
-    def e_Neg(self, node: ast.Neg):
-        c = _const(node, self.rt.constants)
-        if c is not None:
-            return lambda state: c
-        f = self.expr(node.operand)
-        return lambda state: -f(state)
-
-    def e_BinOp(self, node: ast.BinOp):
-        op, span = node.op, node.span
-        lf, rf = self.expr(node.left), self.expr(node.right)
-        rc = _const(node.right, self.rt.constants)
-        if op in "+-*" and rc is not None and isinstance(node.left, ast.Var) and self._reads_state(node.left.name):
-            return self._var_op_const(node.left, op, rc)
-        if op == "+":
-            if rc is not None:
-                return lambda s: lf(s) + rc
-            return lambda s: lf(s) + rf(s)
-        if op == "-":
-            if rc is not None:
-                return lambda s: lf(s) - rc
-            return lambda s: lf(s) - rf(s)
-        if op == "*":
-            if rc is not None:
-                return lambda s: lf(s) * rc
-            return lambda s: lf(s) * rf(s)
-        word = "division" if op == "/" else "remainder"
-
-        def zero():
-            return DnplRuntimeError(f"{word} by zero", node.right.span if node.right.span.line else span)
-
-        if op == "/":
-            if rc is not None and rc != 0.0:
-                return lambda s: lf(s) / rc
-
-            def div(s):
-                try:
-                    return lf(s) / rf(s)
-                except ZeroDivisionError:
-                    raise zero() from None
-
-            return div
-
-        def mod(s):
-            try:
-                return lf(s) % rf(s)
-            except ZeroDivisionError:
-                raise zero() from None
-
-        return mod
-
-    def _reads_state(self, name: str) -> bool:
-        """A variable read straight from the state dict passed in (top-level global, or a local)."""
-        if self._is_local(name):
-            return True
-        return self.proc is None and name not in self.rt.constants
-
-    def _var_op_const(self, var: ast.Var, op: str, c: float) -> Meaning:
-        """x + c, x − c, x · c with the read of x inlined (the commonest expressions in loops)."""
-        slow = self.e_Var(var)  # raises the right error when x is missing
-        name = var.name
-        if op == "+":
-
-            def add(s):
-                try:
-                    return s[name] + c
-                except KeyError:
-                    return slow(s) + c
-
-            return add
-        if op == "-":
-
-            def sub(s):
-                try:
-                    return s[name] - c
-                except KeyError:
-                    return slow(s) - c
-
-            return sub
-
-        def mul(s):
-            try:
-                return s[name] * c
-            except KeyError:
-                return slow(s) * c
-
-        return mul
-
-    def e_Call(self, node: ast.Call):
-        return self.call(node, want_value=True)
-
-    def call(self, node: ast.Call, want_value: bool) -> Meaning:
-        name, span, rt = node.name, node.span, self.rt
-        args = tuple(self.expr(a) for a in node.args)
-        n = len(args)
-        proc = rt.procedures.get(name)
-        if proc is not None:
-            return self._call_procedure(proc, args, span, want_value)
-        builtin = rt.registry.functions.get(name)
-        if builtin is None:
-
-            def unknown(state):
-                hint = did_you_mean(name, list(rt.registry.functions) + list(rt.procedures))
-                raise DnplRuntimeError(f"unknown function '{name}'", span, notes=[hint] if hint else [])
-
-            return unknown
-        if not builtin.accepts(n):
-
-            def wrong_arity(state):
-                raise DnplRuntimeError(
-                    f"{name}() takes {builtin.arity_text()}, but {n} {'was' if n == 1 else 'were'} given",
-                    span,
-                    notes=[f"signature: {builtin.signature()}"],
-                )
-
-            return wrong_arity
-        if want_value and not builtin.returns_value:
-            raise StaticError(f"{name}() has no value; call it as a statement", span)
-        fn = builtin.function
-
-        def fail(exc):
-            if isinstance(exc, DnplRuntimeError):
-                if exc.span is None:
-                    exc.span = span
-                return exc
-            return DnplRuntimeError(f"{name}(): {exc}", span)
-
-        if n == 0:
-
-            def call0(state):
-                try:
-                    return fn(rt)
-                except (DnplRuntimeError, ValueError, OverflowError, ZeroDivisionError) as exc:
-                    raise fail(exc) from None
-
-            return call0
-        if n == 1:
-            (a,) = args
-
-            def call1(state):
-                x = a(state)
-                try:
-                    return fn(rt, x)
-                except (DnplRuntimeError, ValueError, OverflowError, ZeroDivisionError) as exc:
-                    raise fail(exc) from None
-
-            return call1
-
-        def calln(state):
-            xs = [a(state) for a in args]
-            try:
-                return fn(rt, *xs)
-            except (DnplRuntimeError, ValueError, OverflowError, ZeroDivisionError) as exc:
-                raise fail(exc) from None
-
-        return calln
-
-    def _call_procedure(self, proc: Procedure, args, span: Span, want_value: bool) -> Meaning:
-        rt, name, params = self.rt, proc.name, proc.params
-        n = len(args)
-        if n != len(params):
-
-            def wrong_arity(state):
-                raise DnplRuntimeError(
-                    f"{name}() takes {len(params)} argument{'s' if len(params) != 1 else ''}, but {n} "
-                    f"{'was' if n == 1 else 'were'} given",
-                    span,
-                    notes=[f"{name}({', '.join(params)}) is defined at {proc.node.span}"],
-                )
-
-            return wrong_arity
-
-        def call(state):
-            frame = {p: a(state) for p, a in zip(params, args)}
-            if rt.depth >= MAX_CALL_DEPTH:
-                raise DnplRuntimeError(
-                    f"recursion too deep in procedure {name}() (more than {MAX_CALL_DEPTH} nested calls)", span
-                )
-            rt.depth += 1
-            try:
-                proc.body(frame)
-                value = None
-            except _Return as r:
-                value = r.value
-            except DnplRuntimeError as exc:
-                exc.frames.insert(0, Frame(name, span))
-                raise
-            finally:
-                rt.depth -= 1
-            if value is None and want_value:
-                raise DnplRuntimeError(f"procedure {name}() returned no value", span,
-                                       notes=["end it with `return E;` to use it in an expression"])
-            return value
-
-        return call
 
 
 def _identity(state):

@@ -150,6 +150,8 @@ class Site:
 class CountingCompiler(Compiler):
     """A Compiler whose guards count their outcomes (procedure bodies are compiled as usual)."""
 
+    fold_crisp_loops = False  # every decision goes through guard()
+
     def __init__(self, rt, line: str):
         super().__init__(rt)
         self.sites: list[Site] = []
