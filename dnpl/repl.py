@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import copy
 import os
 import sys
 import traceback
@@ -245,7 +244,7 @@ class Session:
     def reseed(self, seed: int) -> None:
         # Re-initialise the generator in place: compiled guards hold its bound `normal` method.
         self.seed = seed
-        self.rt.rng.__init__(seed)
+        self.rt.rng.reseed(seed)
 
     def set_trace(self, on: bool) -> None:
         self._trace = on
@@ -257,15 +256,13 @@ class Session:
         """Undo whatever the block does to the state and the generator (for :p)."""
         rt = self.rt
         state = dict(rt.globals)
-        bit_state = rt.rng.generator.bit_generator.state
-        pending = copy.deepcopy(rt.rng._next.__self__)
+        snap = rt.rng.snapshot()
         try:
             yield
         finally:
             rt.globals.clear()
             rt.globals.update(state)
-            rt.rng.generator.bit_generator.state = bit_state
-            rt.rng._next = pending.__next__
+            rt.rng.restore(snap)
 
     def bind_rover(self) -> None:
         from dnpl.rover.session import bind_repl_rover

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import secrets
 
 MAX_SEED = 2**63 - 1
@@ -32,6 +33,20 @@ class Rng:
 
     def _refill(self) -> None:
         self._next = iter(self.generator.standard_normal(_BLOCK).tolist()).__next__
+
+    def reseed(self, seed: int) -> None:
+        """Start again from `seed`, in place: compiled code keeps calling this object's normal()."""
+        self.__init__(seed)
+
+    def snapshot(self):
+        """The generator's whole state (numpy's and the block of normals not yet handed out)."""
+        return self.generator.bit_generator.state, copy.copy(self._next.__self__)
+
+    def restore(self, snap) -> None:
+        """Go back to a snapshot: the same draws follow again."""
+        state, pending = snap
+        self.generator.bit_generator.state = state
+        self._next = copy.copy(pending).__next__
 
     def normal(self) -> float:
         """One draw from N(0, 1)."""
