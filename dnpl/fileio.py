@@ -39,3 +39,20 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
 def atomic_write_text(path: str, text: str) -> None:
     """Write UTF-8 `text` to `path` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def refuse_overwriting_inputs(output: str | None, option: str, *inputs: str | None) -> None:
+    """A UsageError when `output` names the same file as one of the inputs (nothing the user had is lost)."""
+    if output is None:
+        return
+    for path in inputs:
+        if path is None or path.startswith("<") or path == "-":
+            continue
+        try:
+            same = os.path.samefile(output, path)
+        except OSError:  # the output does not exist yet (or the input is gone): no clash
+            same = False
+        if same:
+            from dnpl.errors import UsageError
+
+            raise UsageError(f"{option} {output} would overwrite the input {path}; choose another file")

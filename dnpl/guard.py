@@ -40,8 +40,8 @@ def interval(d: float, sigma2: float) -> tuple[float, float]:
     sigma = math.sqrt(sigma2)
     # q2 = σ Φ⁻¹((1 + p)/2), written with 1 − p = ½ erfc(diff/(σ√2)) so p → 1 keeps its digits
     tail = 0.25 * math.erfc(d / (sigma * _SQRT2))
-    q2 = -sigma * float(ndtri(tail)) if tail > 0.0 else math.inf
-    return (-q2, q2)
+    q2 = abs(sigma * float(ndtri(tail))) if tail > 0.0 else math.inf
+    return (0.0 - q2, q2)  # 0.0 − q2: p = 0 gives [0, 0], not [-0, 0]
 
 
 def check(d: float, sigma2: float, normal: Callable[[], float]) -> bool:

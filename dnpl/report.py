@@ -227,15 +227,6 @@ def findings(results: list[dict]) -> list[str]:
     return out
 
 
-def rerender(folder: str) -> None:
-    """Rewrite report.md and success.png from report.json (after a change of wording, without rerunning)."""
-    from dnpl.fileio import atomic_write_text
-
-    data = json.loads((Path(folder) / "report.json").read_text(encoding="utf-8"))
-    atomic_write_text(str(Path(folder) / "report.md"), render_markdown(data["meta"], data["cells"]))
-    plot_success(str(Path(folder) / "success.png"), data["meta"], data["cells"])
-
-
 def render_markdown(meta: dict, results: list[dict]) -> str:
     """report.md: header, success table, collision table, findings, observability, the command of each cell."""
     n = meta["runs"]
@@ -327,4 +318,3 @@ def plot_success(path: str, meta: dict, results: list[dict]) -> None:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
-

@@ -100,7 +100,12 @@ def summary(result: RunResult, fusion: bool) -> str:
 
 def run_program(name: str, text: str, args) -> int:
     """`dnpl run`: exit code 0 when the program ran to its end (whether or not the parking succeeded)."""
+    from dnpl.fileio import refuse_overwriting_inputs
+
     linked = link_program(name, text, args.sources)
+    inputs = [name, getattr(args, "gbn", None), *(p.file for p in linked.modules)]
+    refuse_overwriting_inputs(getattr(args, "log", None), "--log", *inputs)
+    refuse_overwriting_inputs(getattr(args, "plot", None), "--plot", *inputs)
     seed = args.seed if args.seed is not None else fresh_seed()
     want_json = getattr(args, "json", False)
     out = io.StringIO() if want_json else sys.stdout

@@ -8,7 +8,7 @@ from typing import TextIO
 from dnpl import ast
 from dnpl.builtins import Registry, core_registry, is_binding_variable, ROVER_FUNCTIONS
 from dnpl.errors import DnplError, Diagnostic, Span, StaticError, did_you_mean, render
-from dnpl.evaluate import assigned_names, global_names
+from dnpl.runtime import assigned_names, ensure_recursion_limit, global_names
 from dnpl.modules import constant_value, link
 from dnpl.syntax import parse
 
@@ -297,6 +297,7 @@ def _returns_value(node) -> bool:
 def diagnose(name: str, text: str, sources: dict[str, str], registry: Registry | None = None) -> list[Diagnostic]:
     """All static diagnostics of a program (a syntax error is the only one when it does not parse)."""
     registry = registry or core_registry()
+    ensure_recursion_limit()  # the analysis recurses once per level of nesting, like the evaluator
     try:
         program = parse(text, name)
     except DnplError as err:

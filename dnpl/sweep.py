@@ -84,8 +84,8 @@ def options_argv(options: dict) -> list[str]:
 
 
 def program_argv(name: str, text: str) -> list[str]:
-    """How to name the program on a command line: its file, or `-c CODE`."""
-    if name == "<string>":
+    """How to name the program on a command line: its file, or `-c CODE` (also for a program read from stdin)."""
+    if name in ("<string>", "<stdin>"):
         return ["-c", text]
     return [name]
 
@@ -96,7 +96,9 @@ def program_argv(name: str, text: str) -> list[str]:
 def _worker(conn, jobs: list[Job]) -> None:
     """Take (task_id, job, i, seed) from `conn`, run it, send back (task_id, RunRecord); stop on None or EOF."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 60_000))
+    from dnpl.runtime import ensure_recursion_limit
+
+    ensure_recursion_limit()
     from dnpl.errors import DnplError, render_error
     from dnpl.run import execute, link_program
 
@@ -342,10 +344,11 @@ def sweep_command(job: Job, runs: int, seed: int) -> str:
 
 def cmd_sweep(args) -> int:
     from dnpl.commands import program_source
-    from dnpl.fileio import atomic_write_text
+    from dnpl.fileio import atomic_write_text, refuse_overwriting_inputs
     from dnpl.rng import fresh_seed
 
     name, text = program_source(args)
+    refuse_overwriting_inputs(args.out, "--out", name, getattr(args, "gbn", None))
     job, rover = prepare(name, text, args)
     seed = args.seed if args.seed is not None else fresh_seed()
     workers = min(args.jobs or os.cpu_count() or 1, args.runs)

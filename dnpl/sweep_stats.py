@@ -188,11 +188,12 @@ CSV_COLUMNS = ["index", "seed", "success", "collision", "x", "y", "theta", "long
 
 
 def to_csv(records: list[RunRecord], *, rover: bool) -> str:
-    """One row per run (metres, radians, seconds); pure programs get one column per final variable instead."""
+    """One row per run (metres, radians, seconds); pure programs get a `var:NAME` column per final variable instead."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     names = [] if rover else sorted({k for r in records for k in r.variables})
-    cols = CSV_COLUMNS if rover else ["index", "seed"] + names + ["error"]
+    # Pure programs: one `var:NAME` column per final variable (a variable may be called `seed`).
+    cols = CSV_COLUMNS if rover else ["index", "seed"] + [f"var:{n}" for n in names] + ["error"]
     w.writerow(cols)
 
     def cell(v):

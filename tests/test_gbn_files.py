@@ -192,10 +192,13 @@ def test_nodes_in_trace_file_use_the_model_types(tmp_path):
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 positive = st.floats(min_value=5e-324, allow_infinity=False)
+# Variances and slopes whose covariance stays finite over 6 nodes (read_gbn refuses overflow).
+variance = st.floats(min_value=5e-324, max_value=1e6)
+slope = st.floats(min_value=-1e6, max_value=1e6)
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(NODES[:2]), finite, positive, finite), min_size=1, max_size=6), st.none() | positive)
+@given(st.lists(st.tuples(st.sampled_from(NODES[:2]), finite, variance, slope), min_size=1, max_size=6), st.none() | positive)
 def test_any_gbn_survives_a_round_trip(rows, prior_size):
     nodes, mean, sigma2, coef = (list(c) for c in zip(*rows))
     g = GBN(tuple(nodes), mean, sigma2, [0.0] + coef[1:], prior_size=prior_size)
@@ -203,3 +206,9 @@ def test_any_gbn_survives_a_round_trip(rows, prior_size):
         path = os.path.join(tmp, "g.csv")
         write_gbn(path, g)
         assert read_gbn(path) == g
+
+
+def test_a_gbn_whose_covariance_overflows_is_refused(tmp_path):
+    path = write(tmp_path, GBN_HEAD + "move,backward,0.5,1e308,0\nmove,backward,0.5,1e308,1e308\n")
+    with pytest.raises(InputError, match="overflow"):
+        read_gbn(path)

@@ -9,6 +9,9 @@ import sys
 from dnpl.errors import InputError, Span, UsageError
 
 
+MAX_SAMPLE_TRACES = 10_000_000  # ~560 MB of floats for 7 nodes; more is a typo, not a request
+
+
 def register(subparsers, common) -> None:
     """Add `learn` and `gbn {show,sample}` to the `dnpl` command line."""
     learn = subparsers.add_parser(
@@ -96,6 +99,9 @@ def run_learn(args) -> int:
     prior_size = _positive_float(args.prior_size, "--prior-size") if args.prior_size is not None else None
     if prior_size is not None and args.prior is None:
         raise UsageError("--prior-size needs --prior")
+    from dnpl.fileio import refuse_overwriting_inputs
+
+    refuse_overwriting_inputs(args.output, "-o", args.traces)
     tf = read_traces(args.traces)
     n, M = len(tf.nodes), tf.values.shape[0]
     prior = None
@@ -118,11 +124,17 @@ def run_learn(args) -> int:
             Span(tf.path, tf.last_line, 1),
             notes=["give more traces, or a prior GBN with --prior"],
         )
+    import numpy as np
+
     try:
-        gbn = learn(tf, prior=prior, prior_size=prior_size)
+        with np.errstate(all="raise"):
+            gbn = learn(tf, prior=prior, prior_size=prior_size)
     except LearnError as err:
         line = tf.step_lines[err.node] if err.node is not None else tf.last_line
         raise InputError(str(err), Span(tf.path, line, 1)) from None
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError) as err:
+        raise InputError(f"{tf.path}: the traces' values are too extreme to learn from ({err})",
+                         notes=["distances are in metres and angles in radians"]) from None
     write_gbn(args.output, gbn)
     print(
         f"dnpl: learned {n} nodes from {M} traces (equivalent sample size {gbn.prior_size!r}) -> {args.output}",
@@ -199,7 +211,12 @@ def run_sample(args) -> int:
     from dnpl.rng import MAX_SEED, Rng, fresh_seed
 
     n_traces = _whole(args.n_traces, "-n", 1)
+    if n_traces > MAX_SAMPLE_TRACES:
+        raise UsageError(f"-n: at most {MAX_SAMPLE_TRACES:,} traces at a time, got {n_traces:,}")
     seed = _whole(args.seed, "--seed", 0, MAX_SEED) if args.seed is not None else None
+    from dnpl.fileio import refuse_overwriting_inputs
+
+    refuse_overwriting_inputs(args.output, "-o", args.gbn)
     gbn = read_gbn(args.gbn)
     given = _parse_given(args.given, len(gbn))
     if seed is None:

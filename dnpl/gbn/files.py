@@ -203,7 +203,13 @@ def read_gbn(path: str) -> GBN:
             prior_size, size_line = v, number
     if not nodes:
         raise lines.error("no nodes: the file has a header but no rows", 1)
-    return GBN(tuple(nodes), mean, sigma2, coef, prior_size=prior_size)
+    gbn = GBN(tuple(nodes), mean, sigma2, coef, prior_size=prior_size)
+    with np.errstate(all="ignore"):
+        finite = bool(np.isfinite(gbn.covariance()).all())
+    if not finite:
+        raise lines.error("the network's variances and coefficients overflow: its covariance is not finite", 2,
+                          notes=["variances are in m² or rad², coefficients are slopes: values near 1e308 do not fit"])
+    return gbn
 
 
 def format_gbn(gbn: GBN) -> str:

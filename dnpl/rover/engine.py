@@ -110,7 +110,7 @@ class Driver:
         remaining = m.target - done
         if m.kind == "move":
             frac = min(1.0, max(SLOW_FRACTION, remaining / MOVE_RAMP_M))
-            hold = -HEADING_GAIN_PER_S * wrap_angle(self.estimator.pose[2] - m.theta0)
+            hold = -HEADING_GAIN_PER_S * wrap_angle(self.estimator.pose[2] - m.theta0)  # heading hold
             hold = max(-MAX_HEADING_CORRECTION_RADPS, min(MAX_HEADING_CORRECTION_RADPS, hold))
             self._drive(m.sign * MOVE_SPEED_MPS * frac, hold, m.index + 1)
         else:

@@ -25,8 +25,15 @@ def _number(text: str) -> float:
 
 def _nonnegative(text: str) -> float:
     value = _number(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {text}")
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
+    return value
+
+
+def _bias(text: str) -> float:
+    value = _number(text)
+    if abs(value) > 1:
+        raise argparse.ArgumentTypeError(f"must be between -1 and 1 rad/s, got {text}")
     return value
 
 
@@ -65,15 +72,15 @@ def add_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--log", metavar="FILE.csv", help="write the trajectory: time, true and estimated pose, command, motion")
     g.add_argument("--plot", metavar="FILE.png", help="draw the scene with the true and the estimated path")
     g.add_argument("--actuator-noise", type=_nonnegative, default=0.0, metavar="G",
-                   help="per-motion wheel gain noise, standard deviation as a fraction (plus an offset of G·0.05 m/s)")
+                   help="per-motion wheel gain noise, standard deviation as a fraction, 0 ≤ G ≤ 1 (plus an offset of G·0.05 m/s)")
     g.add_argument("--slip", type=_fraction, default=0.0, metavar="S",
                    help="fraction of wheel speed lost on slippery ground, 0 ≤ S < 1 (whole floor, or --slip-patch)")
     g.add_argument("--slip-patch", type=_patch, metavar="X0,Y0,X1,Y1", help="the slippery rectangle (metres)")
     g.add_argument("--turn-skid", type=_fraction, default=0.0, metavar="K",
                    help="unmodelled rotation slip: the body turns (1−K)× what the wheels imply")
-    g.add_argument("--gyro-bias", type=_number, default=0.0, metavar="B", help="gyro bias, rad/s")
+    g.add_argument("--gyro-bias", type=_bias, default=0.0, metavar="B", help="gyro bias, rad/s (|B| ≤ 1)")
     g.add_argument("--start-noise", type=_nonnegative, default=0.0, metavar="D",
-                   help="initial pose error: N(0, D²) in x, y (m) and θ (rad)")
+                   help="initial pose error: N(0, D²) in x, y (m) and θ (rad), 0 ≤ D ≤ 1")
     g.add_argument("--noise-as", choices=("variance", "std"), default="variance",
                    help="read the paper's sensor table as variances (default) or standard deviations")
     g.add_argument("--no-fusion", action="store_true", help="estimate the pose from the encoders alone (dead reckoning)")
@@ -199,8 +206,8 @@ class RoverSession:
 
     def describe_pose(self) -> str:
         """The true and the estimated pose (for the REPL's :pose)."""
-        tx, ty, tth = self.rover.true_pose
-        ex, ey, eth = self.estimator.pose
+        tx, ty, tth = (v + 0.0 for v in self.rover.true_pose)  # + 0.0: no "-0.0" in the printout
+        ex, ey, eth = (v + 0.0 for v in self.estimator.pose)
         m = self.engine.motion
         where = f"motion {m.index + 1} of {len(self.gbn.nodes)} ({self.gbn.nodes[m.index]})" if m else "all motions done"
         return (f"true      x={tx:.3f} m  y={ty:.3f} m  theta={math.degrees(tth):.1f} deg\n"
