@@ -140,5 +140,3 @@ def load_linked(name: str, text: str, sources: dict[str, str], builtin_constants
     program = parse(text, name)
     return link(program, sources, builtin_constants)
 
-
-__all__ = ["Linked", "link", "load_linked", "resolve", "constant_value", "DnplError"]

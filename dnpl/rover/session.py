@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from dnpl.errors import DnplRuntimeError, InputError, UsageError
+from dnpl.errors import InputError, UsageError
 
 ROVER_OPTIONS = ("gbn", "log", "plot", "actuator_noise", "slip", "slip_patch", "turn_skid", "gyro_bias",
                  "start_noise", "noise_as", "no_fusion", "max_sim_time")
@@ -154,13 +154,10 @@ class RoverSession:
         from dnpl.rover.scene import default_scene
 
         self.scene = default_scene()
-        try:
-            self.perturbation = Perturbation(
-                actuator_noise=args.actuator_noise, slip=args.slip, slip_patch=args.slip_patch,
-                turn_skid=args.turn_skid, gyro_bias=args.gyro_bias, start_noise=args.start_noise,
-            )
-        except UsageError:
-            raise
+        self.perturbation = Perturbation(
+            actuator_noise=args.actuator_noise, slip=args.slip, slip_patch=args.slip_patch,
+            turn_skid=args.turn_skid, gyro_bias=args.gyro_bias, start_noise=args.start_noise,
+        )
         self.gbn = gbn if gbn is not None else load_gbn(args, program_file)
         self.rover = SimulatedRover(self.scene, rng, self.perturbation, noise_as_std=args.noise_as == "std")
         self.fusion = not args.no_fusion
@@ -300,5 +297,3 @@ def require_no_rover_options(args) -> None:
         raise UsageError(f"{', '.join(given)}: the program does not use the rover",
                          notes=["rover options apply to programs that call moving(), getPose(), …, or with --rover"])
 
-
-__all__ = ["add_options", "RoverSession", "Outcome", "DnplRuntimeError"]
