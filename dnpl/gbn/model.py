@@ -220,34 +220,24 @@ class GBN:
         leaves ancestral sampling of the rest, restarted from the executed values (gbn.md §4).
         Scalar Python with `rng.normal()`: a few microseconds, for the 10 Hz control loop.
         """
-        k = self._check_executed(executed)
-        mu, b, sigma, parent = self._mu, self._b, self._sigma, self._parent
-        normal = rng.normal
-        values = list(executed)
-        out = []
-        for i in range(k, len(mu)):
-            x = mu[i] + sigma[i] * normal()
-            if i:
-                p = parent[i]
-                x += b[i] * (values[p] - mu[p])
-            values.append(x)
-            out.append(x)
-        return out
+        return self._restart(executed, rng.normal)
 
     def mean_rest(self, executed: Sequence[float]) -> list[float]:
         """E[x_j | x_1..x_k = executed] for j = k+1..n: μ_j + (Π_{m=k+1..j} b_m)(a_k − μ_k) on a chain."""
+        return self._restart(executed, None)
+
+    def _restart(self, executed: Sequence[float], normal) -> list[float]:
+        """Ancestral sampling from the executed values on (without noise when `normal` is None)."""
         k = self._check_executed(executed)
-        mu, b, parent = self._mu, self._b, self._parent
+        mu, b, sigma, parent = self._mu, self._b, self._sigma, self._parent
         values = list(executed)
-        out = []
         for i in range(k, len(mu)):
-            x = mu[i]
+            x = mu[i] if normal is None else mu[i] + sigma[i] * normal()
             if i:
                 p = parent[i]
                 x += b[i] * (values[p] - mu[p])
             values.append(x)
-            out.append(x)
-        return out
+        return values[k:]
 
 
 def condition(model: GBN | Gaussian, given: Mapping[int, float]) -> Gaussian:
