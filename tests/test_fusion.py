@@ -9,21 +9,18 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from filterpy.kalman import unscented_transform as filterpy_ut
 
 from dnpl.rng import Rng
-from dnpl.rover.fusion import (
+from dnpl.rover.fusion import DeadReckoning, UkfEstimator, block_diag, make_estimator
+from dnpl.rover.ukf import (
     ALPHA,
     BETA,
     DIM_X,
     ITH,
     KAPPA,
-    DeadReckoning,
     RobustSqrt,
     RoverUKF,
-    UkfEstimator,
     _SigmaPoints,
-    block_diag,
     h_encoders,
     h_imu,
-    make_estimator,
     process_model,
     residual_x,
     state_add,

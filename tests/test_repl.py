@@ -243,6 +243,10 @@ def test_terminal_session(tmp_path):
         t.expect(b"...> ")  # an open brace asks for more
         t.send(b"x = 3\n")
         t.expect(b"...> ")
+        # A SIGINT that lands while readline is still writing the prompt, before it waits for input,
+        # is only noticed at the next keystroke (CPython's readline loop); a person is never that
+        # fast, so wait until the REPL is waiting.
+        time.sleep(0.3)
         t.send(b"\x03")  # Ctrl-C drops the unfinished input
         t.expect(b"dnp> ")
         t.send(b"x\n")
