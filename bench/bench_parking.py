@@ -1,4 +1,4 @@
-"""The parking targets of issue 4, measured: success rates over 100 seeds and the wall time of one run.
+"""The parking targets, measured: success rates over 100 seeds and the wall time of one run.
 
     python bench/bench_parking.py [--runs 100]
 

@@ -66,7 +66,7 @@ def syntax_error(text: str) -> DnplSyntaxError:
     return info.value
 
 
-# --- Listing 1 and the two programs of the issue -----------------------------------------------
+# --- Listing 1 and the two programs of the specification -----------------------------------------------
 
 
 def _move(n: int, var: str, get: str, act: str) -> tuple:
