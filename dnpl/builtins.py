@@ -32,10 +32,17 @@ class Builtin:
         return f"{self.name}({', '.join(ps)})"
 
     def arity_text(self) -> str:
-        n = len(self.params)
-        if self.variadic:
-            return f"at least {n} argument{'s' if n != 1 else ''}"
-        return f"{n} argument{'s' if n != 1 else ''}"
+        return arguments_text(len(self.params), self.variadic)
+
+
+def arguments_text(n: int, at_least: bool = False) -> str:
+    """'1 argument', '2 arguments', 'at least 1 argument'."""
+    return f"{'at least ' if at_least else ''}{n} argument{'s' if n != 1 else ''}"
+
+
+def wrong_arity_message(name: str, takes: str, given: int) -> str:
+    """The one wording of an arity error, for the evaluator and `dnpl check` alike."""
+    return f"{name}() takes {takes}, but {given} {'was' if given == 1 else 'were'} given"
 
 
 @dataclass(frozen=True)

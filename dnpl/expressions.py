@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from dnpl import ast
+from dnpl.builtins import arguments_text, wrong_arity_message
 from dnpl.errors import DnplRuntimeError, Frame, Span, StaticError, did_you_mean
 from dnpl.runtime import MAX_CALL_DEPTH, Meaning, Procedure, Return, Runtime, State
 
@@ -194,7 +195,7 @@ class ExpressionCompiler:
 
             def wrong_arity(state):
                 raise DnplRuntimeError(
-                    f"{name}() takes {builtin.arity_text()}, but {n} {'was' if n == 1 else 'were'} given",
+                    wrong_arity_message(name, builtin.arity_text(), n),
                     span,
                     notes=[f"signature: {builtin.signature()}"],
                 )
@@ -248,8 +249,7 @@ class ExpressionCompiler:
 
             def wrong_arity(state):
                 raise DnplRuntimeError(
-                    f"{name}() takes {len(params)} argument{'s' if len(params) != 1 else ''}, but {n} "
-                    f"{'was' if n == 1 else 'were'} given",
+                    wrong_arity_message(name, arguments_text(len(params)), n),
                     span,
                     notes=[f"{name}({', '.join(params)}) is defined at {proc.node.span}"],
                 )

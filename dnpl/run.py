@@ -51,32 +51,35 @@ def link_program(name: str, text: str, sources: dict) -> Linked:
     return load_linked(name, text, sources, constants)
 
 
+def rover_gbn(linked: Linked, args, name: str):
+    """The GBN of a program that uses the rover, checked against the program; None for other programs
+    (which may not be given rover options)."""
+    from dnpl.rover.session import check_program_against_gbn, load_gbn, require_no_rover_options
+
+    if not (getattr(args, "rover", False) or uses_rover(linked)):
+        require_no_rover_options(args)
+        return None
+    path, gbn = load_gbn(args, name)
+    check_program_against_gbn(linked, gbn, path)
+    return gbn
+
+
 def execute(name: str, linked: Linked, args, seed: int, out, trace=None) -> RunResult:
     """Run a linked program once with generator seed `seed`; printed output goes to `out`."""
     rt = Runtime(Rng(seed), out, trace=trace, max_steps=args.max_steps)
     if trace is not None:
         trace.write(f"dnpl: seed={seed}\n")
     session = None
-    if getattr(args, "rover", False) or uses_rover(linked):
-        from dnpl.rover.session import RoverSession, check_program_against_gbn
+    gbn = rover_gbn(linked, args, name)
+    if gbn is not None:
+        from dnpl.rover.session import RoverSession
 
-        session = RoverSession(args, name, rt.rng)
-        check_program_against_gbn(linked, session.gbn, args.gbn or str(_gbn_name(name)))
+        session = RoverSession(args, rt.rng, gbn)
         session.bind(rt)
-    else:
-        from dnpl.rover.session import require_no_rover_options
-
-        require_no_rover_options(args)
     denotation = install(rt, linked)
     denotation(rt.globals)
     outcome = session.outcome() if session is not None else None
     return RunResult(seed, out.getvalue() if isinstance(out, io.StringIO) else "", dict(rt.globals), outcome, session)
-
-
-def _gbn_name(name: str):
-    from dnpl.rover.session import default_gbn_path
-
-    return default_gbn_path(name)
 
 
 def summary(result: RunResult, fusion: bool) -> str:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import TextIO
 
 from dnpl import ast
-from dnpl.builtins import Registry, core_registry, is_binding_variable, ROVER_FUNCTIONS
+from dnpl.builtins import ROVER_FUNCTIONS, Registry, arguments_text, core_registry, is_binding_variable, wrong_arity_message
 from dnpl.errors import DnplError, Diagnostic, Span, StaticError, did_you_mean, render
 from dnpl.runtime import assigned_names, ensure_recursion_limit, global_names
 from dnpl.modules import constant_value, link
@@ -253,8 +253,7 @@ class Checker:
         proc = self.procs.get(node.name)
         if proc is not None:
             if n != len(proc.params):
-                self.error(f"{node.name}() takes {len(proc.params)} argument{'s' if len(proc.params) != 1 else ''}, "
-                           f"but {n} {'was' if n == 1 else 'were'} given", node.span,
+                self.error(wrong_arity_message(node.name, arguments_text(len(proc.params)), n), node.span,
                            [f"{node.name}({', '.join(proc.params)}) is defined at {proc.span}"])
             if want_value and not _returns_value(proc.body):
                 self.error(f"procedure {node.name}() never returns a value", node.span)
@@ -265,8 +264,8 @@ class Checker:
             self.error(f"unknown function '{node.name}'", node.span, [hint] if hint else [])
             return
         if not builtin.accepts(n):
-            self.error(f"{node.name}() takes {builtin.arity_text()}, but {n} {'was' if n == 1 else 'were'} given",
-                       node.span, [f"signature: {builtin.signature()}"])
+            self.error(wrong_arity_message(node.name, builtin.arity_text(), n), node.span,
+                       [f"signature: {builtin.signature()}"])
         if want_value and not builtin.returns_value:
             self.error(f"{node.name}() has no value; call it as a statement", node.span)
 

@@ -283,26 +283,18 @@ class Progress:
 
 def prepare(name: str, text: str, args) -> tuple[Job, bool]:
     """Link the program once in the parent (a static error is one message), check the options; (job, is rover)."""
-    from dnpl.run import link_program, uses_rover
+    from dnpl.run import link_program, rover_gbn
 
     for opt in _PER_RUN_FILES:
         if getattr(args, opt, None):
             raise UsageError(f"--{opt}: a sweep runs many times; replay one run with `dnpl run --seed SEED --{opt} …`")
     linked = link_program(name, text, args.sources)
-    rover = bool(getattr(args, "rover", False) or uses_rover(linked))
+    rover = rover_gbn(linked, args, name) is not None
     if rover:
         import importlib
 
-        from dnpl.rover.session import check_program_against_gbn, default_gbn_path, load_gbn
-
-        gbn = load_gbn(args, name)
-        check_program_against_gbn(linked, gbn, args.gbn or str(default_gbn_path(name)))
         for module in ("dnpl.rover.engine", "dnpl.rover.fusion", "dnpl.rover.robot", "dnpl.rover.scene"):
             importlib.import_module(module)  # before forking, so that every worker starts warm
-    else:
-        from dnpl.rover.session import require_no_rover_options
-
-        require_no_rover_options(args)
     return Job(name, text, run_options(args)), rover
 
 

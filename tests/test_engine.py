@@ -16,7 +16,7 @@ GBN2 = GBN((Node("move", "backward"), Node("turn", "left")), mean=[0.3, 0.5], va
 
 def session(*options, seed=1, gbn=GBN2):
     args = build_parser().parse_args(["run", "x.dnp", *options])
-    return RoverSession(args, "x.dnp", Rng(seed), gbn=gbn)
+    return RoverSession(args, Rng(seed), gbn)
 
 
 def test_get_pose_keeps_growing_past_the_target():

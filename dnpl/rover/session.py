@@ -9,8 +9,6 @@ from pathlib import Path
 
 from dnpl.errors import InputError, UsageError
 
-ROVER_OPTIONS = ("gbn", "log", "plot", "actuator_noise", "slip", "slip_patch", "turn_skid", "gyro_bias",
-                 "start_noise", "noise_as", "no_fusion", "max_sim_time")
 
 
 def _number(text: str) -> float:
@@ -61,11 +59,14 @@ def _positive(text: str) -> float:
     return value
 
 
+_ROVER_GROUP = "rover (used when the program calls rover functions, or with --rover)"
+
+
 def add_options(parser: argparse.ArgumentParser) -> None:
     """The rover options of `dnpl run` (and `dnpl sweep`); all perturbations default to 0 (off)."""
     from dnpl.rover.engine import DEFAULT_MAX_SIM_TIME_S
 
-    g = parser.add_argument_group("rover (used when the program calls rover functions, or with --rover)")
+    g = parser.add_argument_group(_ROVER_GROUP)
     g.add_argument("--rover", action="store_true", help="bind the simulated rover even if the program calls no rover function")
     g.add_argument("--gbn", metavar="FILE", help="GBN file of the motions (default: NAME.gbn.csv beside NAME.dnp)")
     g.add_argument("--json", action="store_true", help="print one JSON object with the outcome on stdout")
@@ -90,17 +91,11 @@ def add_options(parser: argparse.ArgumentParser) -> None:
 
 def rover_options_given(args) -> list[str]:
     """The rover options set away from their defaults (an error for programs without the rover)."""
-    defaults = {"actuator_noise": 0.0, "slip": 0.0, "turn_skid": 0.0, "gyro_bias": 0.0, "start_noise": 0.0,
-                "noise_as": "variance", "no_fusion": False}
-    given = []
-    for name in ROVER_OPTIONS:
-        value = getattr(args, name, None)
-        if name in defaults:
-            if value != defaults[name]:
-                given.append(name)
-        elif name != "max_sim_time" and value is not None:
-            given.append(name)
-    return ["--" + n.replace("_", "-") for n in given]
+    parser = argparse.ArgumentParser(add_help=False)
+    add_options(parser)
+    group = next(g for g in parser._action_groups if g.title == _ROVER_GROUP)
+    return [a.option_strings[0] for a in group._group_actions
+            if a.dest not in ("json", "rover") and getattr(args, a.dest, a.default) != a.default]
 
 
 def default_gbn_path(program_file: str) -> Path | None:
@@ -145,9 +140,9 @@ class Outcome:
 
 
 class RoverSession:
-    """Everything a rover run needs, built from the command-line options."""
+    """Everything a rover run needs, built from the command-line options and the run's GBN."""
 
-    def __init__(self, args, program_file: str, rng, gbn=None):
+    def __init__(self, args, rng, gbn):
         from dnpl.rover.engine import Driver, Engine
         from dnpl.rover.fusion import make_estimator
         from dnpl.rover.robot import Perturbation, SimulatedRover
@@ -158,7 +153,7 @@ class RoverSession:
             actuator_noise=args.actuator_noise, slip=args.slip, slip_patch=args.slip_patch,
             turn_skid=args.turn_skid, gyro_bias=args.gyro_bias, start_noise=args.start_noise,
         )
-        self.gbn = gbn if gbn is not None else load_gbn(args, program_file)
+        self.gbn = gbn
         self.rover = SimulatedRover(self.scene, rng, self.perturbation, noise_as_std=args.noise_as == "std")
         self.fusion = not args.no_fusion
         self.estimator = make_estimator(self.scene.start, self.rover.noise, fusion=self.fusion)
@@ -222,13 +217,14 @@ def bind_repl_rover(rt, gbn_path: str | None = None) -> "RoverSession":
         if not default.is_file():
             raise InputError("the rover needs a GBN: give --gbn FILE (no programs/parking.gbn.csv here)")
         args.gbn = str(default)
-    session = RoverSession(args, "<repl>", rt.rng)
+    _path, gbn = load_gbn(args, "<repl>")
+    session = RoverSession(args, rt.rng, gbn)
     session.bind(rt)
     return session
 
 
 def load_gbn(args, program_file: str):
-    """The GBN given by --gbn, else NAME.gbn.csv beside the program."""
+    """(path, GBN) of --gbn, else of NAME.gbn.csv beside the program."""
     from dnpl.gbn.files import read_gbn
 
     path = getattr(args, "gbn", None)
@@ -238,7 +234,7 @@ def load_gbn(args, program_file: str):
             where = f"{default} beside the program" if default else "beside the program"
             raise InputError(f"no GBN for {program_file}: expected {where}, or give --gbn FILE")
         path = str(default)
-    return read_gbn(path)
+    return path, read_gbn(path)
 
 
 def check_program_against_gbn(linked, gbn, gbn_name: str) -> None:
