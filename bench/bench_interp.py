@@ -45,6 +45,10 @@ def main(n, seed):
     return count
 """
 MAX_RATIO = 1.2
+# The children may write bytecode caches, as an installed package has them (pip compiles them at install time):
+# with PYTHONDONTWRITEBYTECODE set, an editable checkout recompiles every dnpl module at each start (about 0.1 s).
+# The first of the best-of rounds writes them.
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def run_dnpl(n: int, seed: int) -> tuple[float, str]:
@@ -74,7 +78,7 @@ def children_cpu() -> float:
 def process(argv: list[str]) -> tuple[float, float, str]:
     """Wall time, CPU time and stdout of one whole process."""
     t0, c0 = time.perf_counter(), children_cpu()
-    done = subprocess.run(argv, capture_output=True, text=True, check=True)
+    done = subprocess.run(argv, capture_output=True, text=True, check=True, env=ENV)
     return time.perf_counter() - t0, children_cpu() - c0, done.stdout.strip()
 
 

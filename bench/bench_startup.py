@@ -30,18 +30,22 @@ COMMANDS = {
     "dnpl run parking.dnp --seed 1": [*DNPL, "run", PROGRAM, "--seed", "1"],
 }
 NOT_NEEDED = ("scipy.stats", "matplotlib", "filterpy", "dask", "distributed")
+# The children may write bytecode caches, as on any installed package (pip compiles them at install time): with
+# PYTHONDONTWRITEBYTECODE set (some CI images and sandboxes set it) an editable checkout would recompile every
+# dnpl module at every start, about 0.1 s that no installed dnpl pays. The warm-up start writes the caches.
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def wall(argv: list[str]) -> float:
     start = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT, env=ENV)
     return time.perf_counter() - start
 
 
 def imports(argv: list[str]) -> list[tuple[float, str]]:
     """(cumulative seconds, module indented by its depth) of each import of `argv` (a `python -m …` command)."""
     done = subprocess.run(
-        [argv[0], "-X", "importtime", *argv[1:]], capture_output=True, text=True, check=True, cwd=ROOT
+        [argv[0], "-X", "importtime", *argv[1:]], capture_output=True, text=True, check=True, cwd=ROOT, env=ENV
     )
     found = []
     for line in done.stderr.splitlines():
