@@ -7,6 +7,7 @@ its own max_examples, so the profile decides everywhere; pytest's header names t
 """
 
 import os
+import signal
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -22,6 +23,12 @@ def pytest_configure(config):
     if profile not in ("dev", "ci"):
         raise pytest.UsageError(f"HYPOTHESIS_PROFILE={profile!r}: expected 'dev' (the default) or 'ci'")
     settings.load_profile(profile)
+    # A shell starts a background job (`pytest &`, nohup, some CI runners) with SIGINT ignored, and every process a
+    # test starts inherits that: dnpl rightly leaves an ignored SIGINT ignored, so the Ctrl-C tests would wait for
+    # a signal that never comes. The tests play a user at a terminal: SIGINT is handled here, and a handled
+    # signal is reset to its default in every child at exec.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_report_header(config):
