@@ -54,7 +54,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--demos", type=int, default=200)
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args(argv)
-    good, failed = demonstrations(Rng(1), a.demos, default_scene(), perturbation=Perturbation(slip=SLIP))
+    good, failed, _timed_out = demonstrations(Rng(1), a.demos, default_scene(), perturbation=Perturbation(slip=SLIP))
     print(f"expert under slip {SLIP:g}: {len(good)} demonstrations, {failed} failed attempts left out")
     with tempfile.TemporaryDirectory() as tmp:
         traces = os.path.join(tmp, "slip.traces.csv")

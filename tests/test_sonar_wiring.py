@@ -410,7 +410,7 @@ def test_expert_gives_its_rover_and_its_filter_the_sonar(monkeypatch):
         return rovers[-1]
 
     monkeypatch.setattr(robot, "SimulatedRover", watched_rover)
-    good, _failed = demonstrations(Rng(4), 1, default_scene(), sonar=SonarConfig(outlier_prob=0.2))
+    good, _failed, _timed_out = demonstrations(Rng(4), 1, default_scene(), sonar=SonarConfig(outlier_prob=0.2))
     assert len(good) == 1 and seen and rovers
     assert all(r.sonar is not None and r.sonar.config.outlier_prob == 0.2 for r in rovers)
     assert all(e.ranges is not None and e.range_counts.accepted > 0 for e in seen)

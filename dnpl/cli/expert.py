@@ -69,6 +69,7 @@ WORLD_FIELDS = (
     "sonar_rays",
     "sonar_incidence",
     "scene",
+    "max_sim_time",  # the bound of each attempt: one that drives longer is a failed attempt, the job goes on
 )
 
 
@@ -141,7 +142,7 @@ def cmd_expert(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else fresh_seed()
     if args.seed is None:
         print(f"dnpl: seed={seed}", file=sys.stderr)
-    good, failed = demonstrations(
+    good, failed, timed_out = demonstrations(
         Rng(seed),
         args.n,
         scene_of(world),
@@ -150,10 +151,12 @@ def cmd_expert(args: argparse.Namespace) -> int:
         perturbation=perturbation(world),
         record=record,
         sonar=sonar_config(world),
+        max_sim_time_s=world.max_sim_time,
     )
+    over_time = f" ({timed_out} of them stopped at --max-sim-time {world.max_sim_time:g} s)" if timed_out else ""
     if len(good) < args.n:
         raise DnplRuntimeError(
-            f"the expert parked only {len(good)} of {len(good) + failed} times; "
+            f"the expert parked only {len(good)} of {len(good) + failed} times{over_time}; "
             f"{args.n} successful demonstrations were asked for"
         )
     plan = PLANS[motions]
@@ -166,7 +169,7 @@ def cmd_expert(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text)
     print(
-        f"dnpl expert: {len(good)} successful demonstrations recorded, {failed} failed attempts left out",
+        f"dnpl expert: {len(good)} successful demonstrations recorded, {failed} failed attempts left out{over_time}",
         file=sys.stderr,
     )
     return EXIT_OK

@@ -38,6 +38,11 @@ MAX_HEADING_CORRECTION_RADPS = 0.3
 DEFAULT_MAX_SIM_TIME_S = 120.0
 
 
+class SimTimeExceeded(DnplRuntimeError):
+    """The rover drove past the bound on simulated time (`--max-sim-time`): a run's runtime error, an expert's
+    failed attempt."""
+
+
 @dataclass
 class Motion:
     """One GBN node being executed: its kind, direction sign, target and where it started."""
@@ -162,7 +167,7 @@ class Driver:
         if self.keep_log:
             self.log.append(LogRow(rover.time, self.true_pose(), est.pose, v, w, motion))
         if rover.time > self.max_sim_time_s:
-            raise DnplRuntimeError(
+            raise SimTimeExceeded(
                 f"simulated time bound exceeded: the rover has driven {self.max_sim_time_s:g} s",
                 notes=["a motion that never ends? raise the bound with --max-sim-time S"],
             )

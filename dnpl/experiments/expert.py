@@ -24,12 +24,15 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from dnpl.engine.motion import DEFAULT_MAX_SIM_TIME_S, Driver, SimTimeExceeded, motion_for
 from dnpl.gbn.model import Node
 from dnpl.geometry import Pose, in_frame
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from dnpl.rng import Rng
-    from dnpl.rover.robot import Perturbation
+    from dnpl.rover.robot import Perturbation, SimulatedRover
     from dnpl.rover.scene import Scene
     from dnpl.rover.sonar import SonarConfig
 
@@ -63,11 +66,13 @@ MAX_ATTEMPTS_PER_DEMO = 20
 @dataclass
 class Demonstration:
     """One expert run: did it park, the executed value of each motion (m or rad) and the pose at the start and after
-    each motion (spot's frame: m, m, rad), both measured on the truth or on the estimate (`demonstrate`'s `record`)."""
+    each motion (spot's frame: m, m, rad), both measured on the truth or on the estimate (`demonstrate`'s `record`);
+    `timed_out`: the attempt was stopped at the bound on simulated time (a failure, its values those driven so far)."""
 
     success: bool
     values: list[float]
     states: list[Pose]
+    timed_out: bool = False
 
     def row(self) -> list[float]:
         """The nodes of a GBN with state nodes in order: x0 y0 theta0 m1 x1 y1 theta1 …"""
@@ -116,16 +121,17 @@ def demonstrate(
     perturbation: Perturbation | None = None,
     record: str = "truth",
     sonar: SonarConfig | None = None,
+    max_sim_time_s: float = DEFAULT_MAX_SIM_TIME_S,
 ) -> Demonstration:
     """One expert parking run of `motions` (7 or 5) motions on a fresh simulated rover.
 
     `record` "truth": each value is the motion measured on the true pose; "estimate": on the rover's fused
     estimate, the engine's executed value (what a robot logging itself would write). The expert drives on
-    the truth either way. `sonar` (a SonarConfig) gives the rover its sonar rings and its UKF their ranges.
+    the truth either way. `sonar` (a SonarConfig) gives the rover its sonar rings and its UKF their ranges. An
+    attempt whose rover drives longer than `max_sim_time_s` of simulated time is stopped there and fails (`timed_out`).
     """
     if record not in ("truth", "estimate"):
         raise ValueError(f"record must be 'truth' or 'estimate', got {record!r}")
-    from dnpl.engine.motion import Driver, motion_for
     from dnpl.fusion.estimators import UkfEstimator
     from dnpl.fusion.ranges import RangeModel
     from dnpl.rover.robot import EFFECTIVE_TRACK_M, Perturbation, SimulatedRover
@@ -134,13 +140,34 @@ def demonstrate(
     rover = SimulatedRover(scene, rng, perturbation or Perturbation(), noise_as_std=noise_as_std, sonar=sonar)
     ranges = None if rover.sonar is None else RangeModel(scene.segments(), P3AT_SONAR)  # the filter's model
     estimator = UkfEstimator(scene.start, rover.noise, EFFECTIVE_TRACK_M, ranges=ranges)
-    driver = Driver(rover, estimator, stop_on_truth=True)
-    driver.stop(None)  # stand still first: the filter's zero-velocity updates calibrate the gyro
+    driver = Driver(rover, estimator, max_sim_time_s=max_sim_time_s, stop_on_truth=True)
 
     def sensed() -> Pose:
         return in_frame(rover.true_pose if record == "truth" else estimator.pose, scene.goal)
 
-    states = [sensed()]
+    values: list[float] = []
+    states: list[Pose] = []
+    try:
+        _drive_plan(driver, rover, rng, scene, motions, record, sensed, values, states)
+    except SimTimeExceeded:
+        return Demonstration(False, values, states, timed_out=True)
+    return Demonstration(not rover.collided and scene.parked(rover.true_pose), values, states)
+
+
+def _drive_plan(
+    driver: Driver,
+    rover: SimulatedRover,
+    rng: Rng,
+    scene: Scene,
+    motions: int,
+    record: str,
+    sensed: Callable[[], Pose],
+    values: list[float],
+    states: list[Pose],
+) -> None:
+    """The expert's plan on `driver`, appending each motion's recorded value and the sensed pose to the lists."""
+    driver.stop(None)  # stand still first: the filter's zero-velocity updates calibrate the gyro
+    states.append(sensed())
     prefs: dict[str, float] = {
         "l1": rng.gauss(*L1_M),
         "bend": rng.gauss(*BEND_RAD),
@@ -148,7 +175,6 @@ def demonstrate(
         "l4": rng.gauss(*L4_M),
         "motions": motions,
     }
-    values = []
     for step, node in enumerate(PLANS[motions]):
         target = _plan_value(step, rover.true_pose, scene.goal, prefs)
         target += rng.gauss(0.0, SLOPPY_M if node.motion_type == "move" else SLOPPY_RAD)
@@ -161,14 +187,13 @@ def demonstrate(
         executed = driver.finish(m)
         values.append(driver.true_progress(m) if record == "truth" else executed)
         states.append(sensed())
-    pose = rover.true_pose
-    return Demonstration(not rover.collided and scene.parked(pose), values, states)
 
 
-def demonstrations(rng: Rng, n: int, scene: Scene, **kw: Any) -> tuple[list[Demonstration], int]:
-    """`n` successful demonstrations and the number of failed attempts left out."""
+def demonstrations(rng: Rng, n: int, scene: Scene, **kw: Any) -> tuple[list[Demonstration], int, int]:
+    """`n` successful demonstrations, the number of failed attempts left out and how many of those were stopped at
+    the bound on simulated time (at most MAX_ATTEMPTS_PER_DEMO·n failures: fewer than `n` are returned then)."""
     good: list[Demonstration] = []
-    failed = 0
+    failed = timed_out = 0
     while len(good) < n:
         if failed > MAX_ATTEMPTS_PER_DEMO * max(n, 1):
             break
@@ -177,4 +202,5 @@ def demonstrations(rng: Rng, n: int, scene: Scene, **kw: Any) -> tuple[list[Demo
             good.append(demo)
         else:
             failed += 1
-    return good, failed
+            timed_out += demo.timed_out
+    return good, failed, timed_out
