@@ -126,6 +126,21 @@ def test_a_program_whose_targets_no_top_level_loop_reads_is_refused_before_any_r
     assert not (tmp_path / "x.dnp").exists()
 
 
+@pytest.mark.parametrize(
+    "extra", [["--rounds", "0"], ["--rounds", "1", "-n", "2"], ["--gbn", "g.csv", "--rounds", "0"]]
+)
+def test_a_program_without_the_rover_is_refused_for_what_it_lacks(capsys, tmp_path, monkeypatch, extra):
+    from cli_helpers import dnpl_main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "p.dnp").write_text("x = 1;\nprint(x)\n")
+    (tmp_path / "g.csv").write_bytes((PROGRAMS / "parking.gbn.csv").read_bytes())
+    code, out, err = dnpl_main(capsys, "calibrate", "p.dnp", *extra, "-o", "x.dnp")
+    assert (code, out) == (3, "") and not (tmp_path / "x.dnp").exists()
+    assert err.startswith("error: p.dnp: the program calls no rover builtin: it has no motion whose stop calibrate ")
+    assert "--gbn" not in err and "GBN" not in err
+
+
 DNP = """// two motions
 import math;
 nwhile (currentDistance < targetLocation1, sigma1) {   // a move

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from dnpl.cli.options import Parser, Subcommands, add_option, add_rover_options, command
 from dnpl.engine.options import RoverOptions
-from dnpl.errors import EXIT_OK, UsageError
+from dnpl.errors import EXIT_OK, StaticError, UsageError
 from dnpl.optionspec import SEED, Integer, Option, OutputName, declared
 
 if TYPE_CHECKING:
@@ -78,7 +78,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     from dnpl.engine.binding import load_gbn
     from dnpl.engine.options import RunOptions
-    from dnpl.engine.run import load_source, rover_gbn
+    from dnpl.engine.run import load_source, rover_gbn, uses_rover
     from dnpl.experiments.calibrate import calibrate, find_constants, format_threshold, has_offsets, is_classic
     from dnpl.experiments.signals import interrupting
     from dnpl.experiments.sweep import check_batch
@@ -91,6 +91,14 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     text = read_text(name, "program")
     args.sources[name] = text
     prog = load_source(text, name, sources=args.sources)
+    if not uses_rover(prog.linked):  # before its GBN: a missing NAME.gbn.csv is not what is wrong with it
+        raise StaticError(
+            f"{name}: the program calls no rover builtin: it has no motion whose stop calibrate could set",
+            notes=[
+                "calibrate sets a rover program's stops: a classic program's thresholds t1..tn or a DNP's targets' "
+                "offsets, read by its loops of motions (as in the shipped `parking_classic` and `parking`)"
+            ],
+        )
     gbn_path, gbn = load_gbn(rover.gbn, name)
     if gbn.coef is None or not all(node.is_motion for node in gbn.nodes):
         raise UsageError(
