@@ -52,8 +52,10 @@ class Report:
 
 def default_programs() -> str:
     """`--programs` without a value: ./programs where there is one (a checkout), else the shipped programs."""
-    if os.path.isdir("programs"):
-        return "programs"
+    from dnpl.experiments.report.grid import CHECKOUT_PROGRAMS
+
+    if os.path.isdir(CHECKOUT_PROGRAMS):
+        return CHECKOUT_PROGRAMS
     from dnpl.shipped import programs_dir
 
     return str(programs_dir())

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dnpl.errors import InputError
+from dnpl.errors import InputError, StaticError
 from dnpl.figures import DEFAULT_DPI
 
 if TYPE_CHECKING:
@@ -29,6 +29,8 @@ if TYPE_CHECKING:
 
 # The GBN every controller runs with: learned from the expert's demonstrations (the README's regeneration commands).
 GBN = "parking.gbn.csv"
+# The programs folder of a checkout, `--programs`'s default there: a report.json names another folder in its meta.
+CHECKOUT_PROGRAMS = "programs"
 
 
 @dataclass(frozen=True)
@@ -266,7 +268,25 @@ def check_programs(programs: str) -> None:
         for name in (c.program, c.gbn):
             path = Path(programs) / name
             if not path.is_file():
-                raise InputError(f"no {path}: run `dnpl report` in the repository's root, or give --programs DIR")
+                what = "program" if name == c.program else "GBN"
+                raise InputError(
+                    f"no {path}: the {what} of the controller '{c.title}' is not in the programs folder {programs}",
+                    notes=[
+                        "the folder (--programs DIR; default ./programs if there is one, else the shipped programs) "
+                        "holds every controller's program and GBN: docs/robustness.md's table"
+                    ],
+                )
+
+
+def require_rover(program: Program, path: str, title: str) -> None:
+    """A controller's program parks the rover: one that calls no rover builtin is refused, named (a StaticError)."""
+    from dnpl.engine.run import uses_rover
+
+    if not uses_rover(program.linked):
+        raise StaticError(
+            f"{path}: the program calls no rover builtin; the report's controller '{title}' parks the rover",
+            notes=["every program of the programs folder (--programs DIR) drives the rover (moving(), getPose(), …)"],
+        )
 
 
 def check_output_folder(folder: str) -> None:
@@ -349,6 +369,7 @@ def run_grid(
         path = os.path.join(programs, c.program)
         if path not in loaded:
             loaded[path] = load(path, sources=sources)
+            require_rover(loaded[path], path, c.title)
         options = RunOptions.from_keywords(gbn=os.path.join(programs, c.gbn), **c.options, **p.options)
         job, _rover = prepare(loaded[path], options)
         jobs_.append(job)
@@ -419,6 +440,8 @@ def run_grid(
         "interrupted": stopped is not None and len(results) < len(grid),  # a signal after the last run: whole
         "stopped_by": stopped if len(results) < len(grid) else None,
     }
+    if programs != CHECKOUT_PROGRAMS:
+        meta["programs"] = programs  # the folder as given, which report.md names (the checkout's: no key)
     return meta, results
 
 
@@ -449,7 +472,7 @@ def write_report(
     if learning is not None:
         from dnpl.experiments.report.learning import learning_markdown
 
-        text += "\n" + learning_markdown(learning, results)
+        text += "\n" + learning_markdown(learning, results, meta.get("programs", CHECKOUT_PROGRAMS))
         report["learning"] = learning
     atomic_write_text(str(paths[0]), text)
     atomic_write_text(str(paths[1]), jsonout.dumps(report, indent=1) + "\n")

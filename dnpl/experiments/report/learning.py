@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+import posixpath
 from typing import Any
 
 from dnpl.experiments.intervals import newcombe_difference
+from dnpl.experiments.report.grid import CHECKOUT_PROGRAMS
 
 NOMINAL = "nominal"
 
@@ -75,10 +77,25 @@ def case_sentences(case: dict[str, Any], grid: Cells) -> list[str]:
     return out
 
 
-def learning_markdown(learning: dict[str, Any], results: list[dict[str, Any]]) -> str:
-    """The report's section: the budgets, a table per case (round by round, then the measurements), the findings."""
+def learning_markdown(
+    learning: dict[str, Any], results: list[dict[str, Any]], programs: str = CHECKOUT_PROGRAMS
+) -> str:
+    """The report's section: the budgets, a table per case (round by round, then the measurements), the findings.
+    `programs`: the report's programs folder (--programs DIR as given); the checkout's `programs` holds the shipped
+    GBNs, whose demonstrations the section names."""
     grid: Cells = {(r["perturbation"], r["controller"]): r for r in results}
     R, N, E = learning["rounds"], learning["rounds_runs"], learning["evaluations"]
+    if programs == CHECKOUT_PROGRAMS:
+        gbns = (
+            "The demonstrations behind the GBNs are the shipped ones: `programs/parking.gbn.csv` from 200 nominal "
+            "expert runs, `programs/parking_state.gbn.csv` from 200 expert runs under a start error 0.05 (no sonar), "
+            "their motions and sensed states recorded on the true pose (docs/development.md's regeneration block)."
+        )
+    else:
+        gbns = (
+            f"The GBNs are those of the programs folder: `{posixpath.join(programs, 'parking.gbn.csv')}` and "
+            f"`{posixpath.join(programs, 'parking_state.gbn.csv')}`."
+        )
     parts = [
         "## Learning from its own runs",
         "",
@@ -86,10 +103,7 @@ def learning_markdown(learning: dict[str, Any], results: list[dict[str, Any]]) -
         f"the current GBN the normal–Wishart prior), {E} evaluations × {learning['optimize_runs']} runs for "
         "`dnpl optimize --maximize success` over the classic program's move thresholds (Nelder–Mead, the same "
         f"search seeds at every evaluation). Both learn on sweep seeds of their own; the results are measured with "
-        f"the report's {learning['runs']} seeds (paired with the grid's cells). The demonstrations behind the GBNs "
-        "are the shipped ones: `programs/parking.gbn.csv` from 200 nominal expert runs, "
-        "`programs/parking_state.gbn.csv` from 200 expert runs under a start error 0.05 (no sonar), their motions and "
-        "sensed states recorded on the true pose (docs/development.md's regeneration block).",
+        f"the report's {learning['runs']} seeds (paired with the grid's cells). {gbns}",
         "",
     ]
     for case in learning["cases"]:
