@@ -327,6 +327,46 @@ def test_terminal_session(tmp_path):
     assert "x = 2\n" in (tmp_path / ".dnpl_history").read_text()
 
 
+# `dnpl repl` with a window made wide and known: right after the banner the session sleeps, having said so.
+SLOW_START = """\
+import sys, time
+from dnpl.cli import repl_session
+from dnpl.cli.entry import main
+
+say = repl_session.Session.say
+
+def say_then_wait(self, text):
+    say(self, text)
+    if " repl (seed=" in text:  # the banner: what runs next, up to the first prompt, is the window
+        print("[window]", flush=True)
+        time.sleep(2.0)
+
+repl_session.Session.say = say_then_wait
+sys.exit(main(["repl", "--seed", "1"]))
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs a pseudo-terminal")
+def test_ctrl_c_between_the_banner_and_the_first_prompt_keeps_the_session(tmp_path):
+    from pty_helpers import Terminal
+
+    (tmp_path / "slow_start.py").write_text(SLOW_START)
+    env = {"HOME": str(tmp_path), "PYTHONIOENCODING": "utf-8", "PYTHONPATH": str(Path(__file__).parent.parent)}
+    t = Terminal([sys.executable, str(tmp_path / "slow_start.py")], env=env)
+    try:
+        t.expect("[window]")
+        t.write("\x03")  # Ctrl-C typed while the session starts: the terminal sends SIGINT at once
+        t.expect("dnp> ")  # the session survives it: its first prompt (the Ctrl-C's fresh prompt)
+        time.sleep(0.3)  # readline waiting for input (see test_terminal_session)
+        t.write("print(1)\n")
+        assert "\r\n1\r\n" in t.expect("dnp> ")
+        t.write("\x04")
+        shown = t.read_to_end()
+        assert t.proc.returncode == 0 and "interrupted" not in shown and "Traceback" not in shown, shown
+    finally:
+        t.close()
+
+
 def test_piped_session_has_no_prompt():
     proc = subprocess.run([sys.executable, "-m", "dnpl", "repl"], input=b"1 + 1\n", capture_output=True, timeout=60)
     assert proc.stdout == b"2\n" and proc.returncode == 0

@@ -150,33 +150,42 @@ def cmd_repl(args: argparse.Namespace) -> int:
         raise InputError("cannot read the session from standard input: it is closed")
     interactive = sys.stdin.isatty()
     if interactive:
-        held = _hold_ctrl_c()  # until the first prompt: a Ctrl-C before it must not end the session
+        held = _Held()  # until the first prompt: a Ctrl-C before it must not end the session
         try:
             return _repl(args, interactive, rover_options, held)
         finally:
-            held.release()
+            held.release(deliver=False)
     return _repl(args, interactive, rover_options, None)
 
 
 class _Held:
-    """SIGINT blocked (pthread_sigmask) until `release`, which a first read calls inside the loop's `try`: a
-    Ctrl-C typed while the session starts (the banner, --rover's binding, readline's set-up) is delivered there,
-    as a Ctrl-C at the prompt (a fresh prompt), instead of ending the session."""
+    """Ctrl-C held from the session's start until `release`, which the first read calls inside the loop's `try`: a
+    Ctrl-C typed while the session starts (the banner, --rover's binding, readline's set-up) is noted by a handler of
+    its own and raised there, as a Ctrl-C at the prompt (a fresh prompt), instead of ending the session.
 
-    def __init__(self, blocked: bool) -> None:
-        self.blocked = blocked
+    A handler, not a blocked signal: `pthread_sigmask` blocks SIGINT in the main thread only, and the threads that
+    numpy's BLAS started at import take it instead (Python then raises KeyboardInterrupt in the main thread all the
+    same: measured, the session ended). Python runs a handler in the main thread whichever thread the kernel chose."""
 
-    def release(self) -> None:
-        if self.blocked:
-            self.blocked = False
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    def __init__(self) -> None:
+        self.pending = False
+        previous = signal.getsignal(signal.SIGINT)
+        self.previous: Callable[..., object] | int | None = None
+        if previous not in (signal.SIG_IGN, None):  # ignored (nohup, `&`) or not Python's: left alone
+            self.previous = signal.signal(signal.SIGINT, self._note)
 
+    def _note(self, signum: int, frame: object) -> None:
+        self.pending = True
 
-def _hold_ctrl_c() -> _Held:
-    if not hasattr(signal, "pthread_sigmask"):
-        return _Held(False)
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    return _Held(signal.SIGINT not in old)
+    def release(self, deliver: bool = True) -> None:
+        """Python's handling of SIGINT back; a Ctrl-C noted meanwhile raised now (with `deliver`) as KeyboardInterrupt."""
+        if self.previous is None:
+            return
+        signal.signal(signal.SIGINT, self.previous)
+        self.previous = None
+        if self.pending and deliver:
+            self.pending = False
+            raise KeyboardInterrupt
 
 
 def _repl(args: argparse.Namespace, interactive: bool, rover_options: RoverOptions, held: _Held | None) -> int:
