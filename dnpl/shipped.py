@@ -12,6 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
+# The programs folder of a checkout, relative to its root: `dnpl report --programs`'s default there.
+CHECKOUT_PROGRAMS = "programs"
 
 
 def programs_dir() -> Path:

@@ -52,12 +52,10 @@ class Report:
 
 def default_programs() -> str:
     """`--programs` without a value: ./programs where there is one (a checkout), else the shipped programs."""
-    from dnpl.experiments.report.grid import CHECKOUT_PROGRAMS
+    from dnpl.shipped import CHECKOUT_PROGRAMS, programs_dir
 
     if os.path.isdir(CHECKOUT_PROGRAMS):
         return CHECKOUT_PROGRAMS
-    from dnpl.shipped import programs_dir
-
     return str(programs_dir())
 
 

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from dnpl.errors import InputError, StaticError
 from dnpl.figures import DEFAULT_DPI
+from dnpl.shipped import CHECKOUT_PROGRAMS
 
 if TYPE_CHECKING:
     from dnpl.engine.run import Program
@@ -29,8 +30,6 @@ if TYPE_CHECKING:
 
 # The GBN every controller runs with: learned from the expert's demonstrations (the README's regeneration commands).
 GBN = "parking.gbn.csv"
-# The programs folder of a checkout, `--programs`'s default there: a report.json names another folder in its meta.
-CHECKOUT_PROGRAMS = "programs"
 
 
 @dataclass(frozen=True)
@@ -441,7 +440,7 @@ def run_grid(
         "stopped_by": stopped if len(results) < len(grid) else None,
     }
     if programs != CHECKOUT_PROGRAMS:
-        meta["programs"] = programs  # the folder as given, which report.md names (the checkout's: no key)
+        meta["programs"] = programs  # the folder as given, which report.md names (the checkout's: no key, as before)
     return meta, results
 
 

@@ -7,7 +7,7 @@ import posixpath
 from typing import Any
 
 from dnpl.experiments.intervals import newcombe_difference
-from dnpl.experiments.report.grid import CHECKOUT_PROGRAMS
+from dnpl.shipped import CHECKOUT_PROGRAMS
 
 NOMINAL = "nominal"
 

@@ -8,7 +8,7 @@ import shlex
 from typing import Any
 
 from dnpl.experiments.report.findings import bases_compared, difference_table, findings, table, titles
-from dnpl.experiments.report.grid import CHECKOUT_PROGRAMS
+from dnpl.shipped import CHECKOUT_PROGRAMS
 
 METHOD = """\
 Success is judged on the true pose: no contact with the obstacles or the curb at any 10 ms step,
