@@ -52,10 +52,10 @@ class Report:
 
 def default_programs() -> str:
     """`--programs` without a value: ./programs where there is one (a checkout), else the shipped programs."""
-    if os.path.isdir("programs"):
-        return "programs"
-    from dnpl.shipped import programs_dir
+    from dnpl.shipped import CHECKOUT_PROGRAMS, programs_dir
 
+    if os.path.isdir(CHECKOUT_PROGRAMS):
+        return CHECKOUT_PROGRAMS
     return str(programs_dir())
 
 
