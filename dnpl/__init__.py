@@ -35,6 +35,7 @@ _API = {
     "DnplError": "dnpl.errors",
     "UsageError": "dnpl.errors",
     "InputError": "dnpl.errors",
+    "ClusterLost": "dnpl.errors",
     "DnplSyntaxError": "dnpl.errors",
     "StaticError": "dnpl.errors",
     "DnplRuntimeError": "dnpl.errors",

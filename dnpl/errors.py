@@ -121,6 +121,13 @@ class UnreadableFileError(InputError, PermissionError):
         self.errno, self.strerror, self.filename = errno.EACCES, "Permission denied", filename
 
 
+class ClusterLost(InputError):
+    """The Dask cluster a sweep ran on was lost midway (its scheduler gone, or no worker left for a minute): exit 5,
+    naming the address. `partial` is the result of the runs done (`dnpl.sweep`: a SweepResult; None elsewhere)."""
+
+    partial: object = None
+
+
 class StreamError(InputError):
     """Standard output cannot be written: closed (`>&-`), full (`/dev/full`), an I/O error. Exit 5 like a bad file;
     the REPL ends its session on it (every further answer would be lost too)."""

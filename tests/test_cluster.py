@@ -117,7 +117,7 @@ def scheduler_and_workers(tmp_path):
 
         with Client(address, timeout=30) as client:
             client.wait_for_workers(2, timeout=60)
-        yield address, workers
+        yield address, workers, procs[0]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -127,7 +127,7 @@ def scheduler_and_workers(tmp_path):
 
 @pytest.mark.cluster
 def test_a_worker_killed_mid_sweep_its_runs_go_elsewhere(scheduler_and_workers):
-    address, workers = scheduler_and_workers
+    address, workers, _scheduler = scheduler_and_workers
     prog = dnpl.load(PARKING)
     pool = dnpl.sweep(prog, 30, seed=9, jobs=2)
     killed_at = []
@@ -166,6 +166,100 @@ def test_a_run_that_keeps_killing_its_worker_is_reported_with_its_seed(tmp_path)
     assert len(rows) == 13 and "KilledWorker" in rows[5] and rows[6].endswith(",")
 
 
+SLOW_RUNS = "x = 0; while (x < 3000) { x = x + 1 }"  # a pure program whose runs take a few ms each
+
+
+def executed(address: str) -> int:
+    """The tasks the cluster's workers have run so far (asked by a client of our own, closed again)."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        return sum(client.run(lambda dask_worker: dask_worker.state.executed_count).values())
+
+
+@pytest.mark.cluster
+def test_a_scheduler_killed_mid_sweep_ends_it_with_the_runs_done_and_no_dask_lines(scheduler_and_workers, tmp_path):
+    # Was: the sweep waited for ever, and Dask's "distributed.client - ERROR - Failed to reconnect" reached stderr.
+    address, _workers, scheduler = scheduler_and_workers
+    rows = tmp_path / "rows.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dnpl", "sweep", "-c", SLOW_RUNS, "--runs", "100000", "--seed", "4", "--batch", "1",
+         "--scheduler", address, "--json", "--out", str(rows)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while executed(address) < 6 and time.monotonic() < deadline:  # batches have run and come back
+            time.sleep(0.5)
+        scheduler.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        out, err = proc.communicate(timeout=60)
+        took = time.monotonic() - killed
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 5, err
+    assert took < 10  # it ends in about a second (docs/sweep.md)
+    d = json.loads(out)
+    done = d["completed"] + d["failed_to_run"]
+    assert d["interrupted"] and 0 < d["completed"] < 100000 and d["not_run"] == 100000 - done
+    assert (
+        d["cluster_lost"] == f"--scheduler {address}: lost the Dask scheduler mid-sweep (the connection to it closed)"
+    )
+    assert err.splitlines() == [
+        f"error: {d['cluster_lost']}",
+        f"note: {done:,} of 100,000 runs were done: they are in the summary and in {rows}",
+        "note: run it again when the cluster is back",
+    ]
+    lines = rows.read_text().splitlines()
+    assert len(lines) == done + 1 and lines[1].startswith("0,") and lines[-1].startswith(f"{done - 1},")
+
+
+@pytest.mark.cluster
+def test_the_api_raises_cluster_lost_with_the_partial_result_and_restores_dasks_loggers(scheduler_and_workers):
+    import logging
+
+    address, _workers, scheduler = scheduler_and_workers
+    killed: list[float] = []
+
+    def progress(done: int) -> None:
+        if done >= 50 and not killed:
+            scheduler.send_signal(signal.SIGKILL)
+            killed.append(time.monotonic())
+
+    prog = dnpl.load_source(SLOW_RUNS)
+    with pytest.raises(dnpl.ClusterLost) as caught:
+        dnpl.sweep(prog, 100000, seed=4, batch=1, progress=progress, scheduler=address)
+    assert time.monotonic() - killed[0] < 10
+    err = caught.value
+    assert isinstance(err, dnpl.InputError) and err.exit_code == 5 and "lost the Dask scheduler mid-sweep" in str(err)
+    partial = err.partial
+    assert partial.interrupted and partial.cluster_lost == err.message and partial.completed >= 50
+    pool = dnpl.sweep(prog, partial.completed, seed=4, jobs=1)
+    assert partial.records[: partial.completed] == pool.records  # the runs done are the pool's runs
+    assert not logging.getLogger("distributed.client").disabled and not logging.getLogger("distributed").disabled
+
+
+@pytest.mark.cluster
+def test_a_cluster_left_without_workers_ends_the_sweep(scheduler_and_workers, monkeypatch):
+    from dnpl.experiments.sweep import cluster
+
+    monkeypatch.setattr(cluster, "WORKERS_TIMEOUT_S", 3)  # 60 s in use
+    address, workers, _scheduler = scheduler_and_workers
+    gone: list[float] = []
+
+    def progress(done: int) -> None:
+        if done >= 20 and not gone:
+            for worker in workers:
+                worker.send_signal(signal.SIGKILL)
+            gone.append(time.monotonic())
+
+    with pytest.raises(dnpl.ClusterLost, match="the Dask scheduler has had no worker for 3 s") as caught:
+        dnpl.sweep(dnpl.load_source(SLOW_RUNS), 100000, seed=4, batch=1, progress=progress, scheduler=address)
+    assert time.monotonic() - gone[0] < 3 + 10 and caught.value.partial.completed >= 20
+
+
 def test_jobs_with_an_address_or_a_bad_address_is_a_usage_error(capsys):
     code, _out, err = dnpl_main(capsys, "sweep", "-c", "x = 1", "--runs", "2", "--jobs", "2", "--scheduler",
                                 "tcp://127.0.0.1:8786")  # fmt: skip
@@ -201,7 +295,7 @@ def test_a_tls_address_without_dasks_tls_settings_is_exit_5_naming_it(capsys):
 @pytest.mark.cluster
 def test_a_peer_that_never_answers_ends_within_the_connect_timeout(capsys):
     # Was still waiting at 280 s with an HTTP server at the address.
-    from dnpl.experiments.sweep.cluster import CONNECT_TIMEOUT_S
+    from dnpl.experiments.sweep.dask_connect import CONNECT_TIMEOUT_S
 
     with _silent_peer() as port:
         start = time.monotonic()
@@ -227,10 +321,44 @@ def test_a_local_clusters_scratch_is_a_private_folder_removed_after(monkeypatch)
         raise RuntimeError("stop here")
 
     monkeypatch.setattr(distributed, "LocalCluster", fake_cluster)
-    with pytest.raises(RuntimeError, match="stop here"):
+    with pytest.raises(dnpl.InputError, match="the LocalCluster could not start: RuntimeError: stop here"):
         run_cluster([], None, 1, "local")  # type: ignore[arg-type]
     assert seen["mode"] == 0o700 and "dask-scratch-space" not in seen["folder"]
     assert not os.path.exists(seen["folder"])
+
+
+def sweep_under_fd_limit(limit: int, *argv: str) -> subprocess.CompletedProcess:
+    import resource
+
+    def lower() -> None:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (limit, resource.getrlimit(resource.RLIMIT_NOFILE)[1]))
+
+    return subprocess.run([sys.executable, "-m", "dnpl", "sweep", *argv], capture_output=True, text=True,
+                          preexec_fn=lower, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=180)  # fmt: skip
+
+
+@pytest.mark.cluster
+def test_a_local_cluster_under_a_low_open_file_limit_is_capped_or_refused_cleanly(tmp_path):
+    # Was: "RuntimeError: Nanny failed to start" and its traceback, exit 1 (--jobs 4 under `ulimit -n 56`).
+    from dnpl.experiments.sweep.dask_connect import LOCAL_FD_BASE, LOCAL_FDS_PER_WORKER
+
+    argv = ["-c", "nif (0 < 1, 0.5) y = 1; else y = 0;", "--runs", "40", "--seed", "2", "--scheduler", "local"]
+    pool = sweep_under_fd_limit(1024, *argv[:-2], "--jobs", "1", "--json")
+    assert pool.returncode == 0, pool.stderr
+    proc = sweep_under_fd_limit(56, *argv, "--jobs", "4", "--json")
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(proc.stdout)
+    room = (56 - LOCAL_FD_BASE) // LOCAL_FDS_PER_WORKER  # less the few files open at the start
+    assert 1 <= d["jobs"] < 4 and d["jobs"] <= room and d["completed"] == 40
+    assert proc.stderr == (
+        f"dnpl sweep: --jobs 4: {d['jobs']} worker processes, as many as the open-file limit (56, `ulimit -n`) "
+        "leaves room for\n"
+    )
+    assert d["variables"] == json.loads(pool.stdout)["variables"]
+    proc = sweep_under_fd_limit(24, *argv, "--jobs", "4")  # not even one worker: refused, one screen
+    assert proc.returncode == 5 and proc.stdout == ""
+    assert proc.stderr.startswith("error: --scheduler local: the LocalCluster could not start: ")
+    assert "Too many open files" in proc.stderr and len(proc.stderr.splitlines()) == 2
 
 
 # ---------------------------------------------------------------- Ctrl-C, the report, no dask

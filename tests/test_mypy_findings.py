@@ -38,10 +38,13 @@ class _Client:
 class _Interrupted:
     """as_completed() whose first wait is a Ctrl-C."""
 
+    def __init__(self, *args, **kwargs):
+        pass
+
     def add(self, future):
         pass
 
-    def __iter__(self):
+    def next_batch(self, block=True):
         raise KeyboardInterrupt
 
 

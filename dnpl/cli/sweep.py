@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from dnpl.cli.options import (
     JSON,
@@ -21,8 +22,11 @@ from dnpl.cli.options import (
 )
 from dnpl.cli.progress import Progress, add_progress_option
 from dnpl.cli.ros import BAG, BAG_TOPIC, remap
-from dnpl.errors import EXIT_OK, EXIT_RUNTIME, UsageError
+from dnpl.errors import EXIT_OK, EXIT_RUNTIME, ClusterLost, UsageError
 from dnpl.optionspec import SEED
+
+if TYPE_CHECKING:
+    from dnpl.experiments.sweep import SweepResult
 
 
 def register(sub: Subcommands, common: Parser) -> None:
@@ -82,11 +86,19 @@ def capped_note(command: str, jobs: int | None, used: int, fd_capped: bool) -> N
         )
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
+def print_summary(result: SweepResult, args: argparse.Namespace) -> None:
+    """The summary on stdout (--json: one object), after the note on workers the open-file limit capped."""
     from dnpl import jsonout
+
+    capped_note("sweep", args.jobs, result.jobs, result.fd_capped)
+    sys.stdout.write(jsonout.dumps(result.summary) + "\n" if args.json else result.text())
+    sys.stdout.flush()
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
     from dnpl.engine.run import load_source
     from dnpl.experiments.signals import exit_status, interrupting
-    from dnpl.experiments.sweep import check_batch, check_executor, sweep
+    from dnpl.experiments.sweep import SweepResult, check_batch, check_executor, sweep
 
     name, text = program_source(args)
     options = run_options(args)
@@ -124,11 +136,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         progress.close()
         print("interrupted", file=sys.stderr)
         return exit_status(exc)
+    except ClusterLost as exc:  # the summary of the runs done (their rows are in --out), then the error: exit 5
+        progress.close()
+        if isinstance(exc.partial, SweepResult):
+            print_summary(exc.partial, args)
+        raise
     finally:
         progress.close()
-    capped_note("sweep", args.jobs, result.jobs, result.fd_capped)
-    sys.stdout.write(jsonout.dumps(result.summary) + "\n" if args.json else result.text())
-    sys.stdout.flush()
+    print_summary(result, args)
     if result.interrupted:
         done = result.completed + result.failed_to_run
         print(f"dnpl sweep: interrupted after {done} of {args.runs} runs", file=sys.stderr)

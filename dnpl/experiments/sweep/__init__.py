@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from dnpl.engine.options import RunOptions
-from dnpl.errors import UsageError, wrong_type
+from dnpl.errors import ClusterLost, UsageError, wrong_type
 from dnpl.experiments.signals import Interrupted, SignalInterrupt, check_on_interrupt, interrupting
 from dnpl.experiments.sweep.cluster import MAX_BATCH, SCHEDULER
 from dnpl.experiments.sweep.records import RunRecord
@@ -117,11 +117,13 @@ def sweep_command(job: Job, runs: int, seed: int) -> str:
 
 
 class Execution(NamedTuple):
-    """How the tasks ran: workers used, the signal that stopped them (None: all ran), capped by the open-file limit."""
+    """How the tasks ran: workers used, the signal that stopped them (None: all ran), capped by the open-file limit,
+    the Dask cluster lost midway (None: it was not)."""
 
     workers: int
     stopped: int | None
     fd_capped: bool
+    lost: ClusterLost | None = None
 
 
 def check_executor(jobs: int | None, scheduler: str | None) -> tuple[int | None, str | None]:
@@ -159,7 +161,7 @@ def execute(
     lockstep = check_batch(batch)
     held = max(lockstep, 1 if scheduler is None else MAX_BATCH)  # the runs a worker holds at once
     order = Ordered(len(jobs), runs, seed, release, max(WINDOW, 4 * wanted * held), progress)
-    used, stopped, capped = wanted, None, False
+    used, stopped, capped, lost = wanted, None, False, None
     try:
         with interrupting((signal.SIGINT,)):  # Ctrl-C never cuts a record in two (see signals); the CLI adds TERM, HUP
             if scheduler is None:
@@ -172,15 +174,24 @@ def execute(
             else:
                 from dnpl.experiments.sweep.cluster import run_cluster
 
+                if scheduler == "local":
+                    from dnpl.experiments.sweep.dask_connect import local_fd_room
+
+                    room = local_fd_room()
+                    if room is not None and room < wanted:
+                        used, capped = max(1, room), True
+
                 def saw(workers: int) -> None:  # kept if the sweep is stopped midway
                     nonlocal used
                     used = workers
 
-                used = run_cluster(jobs, order, wanted, scheduler, lockstep, saw)
+                used = run_cluster(jobs, order, used, scheduler, lockstep, saw)
     except KeyboardInterrupt as exc:
         stopped = getattr(exc, "signum", signal.SIGINT)
+    except ClusterLost as exc:  # the runs done are released, like those before a Ctrl-C
+        lost = exc
     order.drain()
-    return Execution(used, stopped, capped)
+    return Execution(used, stopped, capped, lost)
 
 
 @dataclass
@@ -196,11 +207,13 @@ class SweepResult:
     records: list[RunRecord] | None
     stats: dict[str, Any] = field(repr=False)
     wall_time_s: float = 0.0
-    interrupted: bool = False  # Ctrl-C, SIGTERM or SIGHUP: the statistics are those of the runs completed so far
+    # Ctrl-C, SIGTERM or SIGHUP, or the Dask cluster lost: the statistics are those of the runs completed so far
+    interrupted: bool = False
     first_errors: list[RunRecord] = field(default_factory=list, repr=False)
     scheduler: str | None = None
     stopped_by: int | None = None  # the signal that interrupted it
     fd_capped: bool = False  # fewer workers than asked: the open-file limit leaves room for no more
+    cluster_lost: str | None = None  # why the sweep ended early when its Dask cluster was lost
 
     def __repr__(self) -> str:
         """One line: `SweepResult(program='parking.dnp', runs=100, completed=100, success_rate=0.93, …)`."""
@@ -269,6 +282,7 @@ class SweepResult:
             "options": self.options.to_argv(),
             "wall_time_s": self.wall_time_s,
             "interrupted": self.interrupted,
+            "cluster_lost": self.cluster_lost,
             "not_run": self.not_run,
             "command": self.command,
         }
@@ -318,7 +332,9 @@ def sweep(
     each worker steps together (`--batch`; None: DEFAULT_BATCH, 1: one at a time). Ctrl-C (SIGINT) stops the
     workers and raises `dnpl.Interrupted`, a KeyboardInterrupt whose `partial` is the SweepResult of the runs
     completed so far (`interrupted` set); `on_interrupt="return"` returns that result instead (what `dnpl sweep`
-    does). Results do not depend on `jobs`, `scheduler` or `batch`. `bags`: a folder that gets one ROS bag per
+    does). A Dask cluster lost midway (its scheduler gone, or no worker left for a minute) raises
+    `dnpl.ClusterLost`, an InputError whose `partial` is that result (`cluster_lost` set, and `out` written with
+    the rows done). Results do not depend on `jobs`, `scheduler` or `batch`. `bags`: a folder that gets one ROS bag per
     run, `run<i>-seed<seed>.mcap` (`bag_format` "bag": ROS 1 `.bag`), with the topics renamed by `bag_topics`
     (`dnpl.experiments.sweep.bags`).
     """
@@ -374,12 +390,19 @@ def sweep(
         records,
         summary.stats(),
         time.monotonic() - start,
-        done.stopped is not None,
+        done.stopped is not None or done.lost is not None,
         list(summary.errors.items),
         scheduler,
         done.stopped,
         done.fd_capped,
+        None if done.lost is None else done.lost.message,
     )
+    if done.lost is not None:
+        finished = result.completed + result.failed_to_run
+        where = f" and in {out}" if out else ""
+        done.lost.notes.insert(0, f"{finished:,} of {runs:,} runs were done: they are in the summary{where}")
+        done.lost.partial = result
+        raise done.lost
     if done.stopped is not None and on_interrupt == "raise":
         finished = result.completed + result.failed_to_run
         raise Interrupted(done.stopped, result, f"dnpl.sweep stopped after {finished:,} of {runs:,} runs")
@@ -398,10 +421,12 @@ def run_job(
     """The records of `runs` runs of a prepared job (run i with `run_seed(seed, i)`), in run order, over `jobs`
     worker processes or the Dask cluster `scheduler`, `batch` runs stepped together (as in `sweep`): for a caller that measures one program many
     times, prepared once (calibrate's rounds, optimize's evaluations). A signal that stops the runs raises
-    SignalInterrupt: part of a measurement is no measurement."""
+    SignalInterrupt: part of a measurement is no measurement (and a lost Dask cluster raises ClusterLost)."""
     jobs, scheduler = check_executor(jobs, scheduler)
     records: list[RunRecord] = []
     done = execute([job], runs, seed, jobs, scheduler, lambda _j, record: records.append(record), progress, batch)
+    if done.lost is not None:
+        raise done.lost
     if done.stopped is not None:
         raise SignalInterrupt(done.stopped)
     return records
@@ -445,4 +470,6 @@ def sweep_cells(
                 finished(j, st)
 
     done = execute(jobs, runs, seed, workers, scheduler, release, progress, batch)
+    if done.lost is not None:
+        raise done.lost
     return done.workers, stats, done.stopped

@@ -15,6 +15,11 @@ from an `Ordered`, records back into it, so the summary, the rows and the progre
   that still fails is split into single runs, and a run that fails alone is a record with its seed, as
   in the pool. A run that raises is a record on the worker, like in the pool.
 - Ctrl-C (or SIGTERM/SIGHUP, made KeyboardInterrupt by the CLI) cancels the submitted futures.
+- A cluster lost mid-sweep ends it: the client's status is looked at every `POLL_S` while no batch
+  finishes, so a scheduler whose connection closes (its process killed, its machine restarted) is
+  `ClusterLost` (exit 5, naming the address) within about a second, and so is a scheduler left with
+  no worker for `WORKERS_TIMEOUT_S`. The runs done so far stay released (their summary, their rows).
+- Connecting, the LocalCluster, and Dask's quiet logs: `dask_connect`.
 
 dask is imported only here, only when a sweep is given a scheduler.
 """
@@ -22,33 +27,29 @@ dask is imported only here, only when a sweep is given a scheduler.
 from __future__ import annotations
 
 import contextlib
-import logging
 import pickle
 import re
 import shutil
-import signal
 import tempfile
 import time
-import warnings
 from collections import deque
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Hashable
 from typing import TYPE_CHECKING, Any
 
-from dnpl.errors import DnplError, InputError, UsageError
+from dnpl.errors import ClusterLost, DnplError, UsageError
+from dnpl.experiments.sweep.dask_connect import EXTRA, WORKERS_TIMEOUT_S, connect, quiet
 from dnpl.experiments.sweep.records import RunRecord
 from dnpl.experiments.sweep.tasks import Job, Ordered, Task, crash_index, linked_job, run_one
 from dnpl.optionspec import BadValue, Option
 
 if TYPE_CHECKING:
-    from distributed import Client, Future, LocalCluster
+    from distributed import Client, Future
 
-EXTRA = "pip install 'dnpl[cluster]'"
 TARGET_BATCH_S = 0.5  # seconds of runs per task: Dask's overhead per task is a few ms
 MAX_BATCH = 256
 IN_FLIGHT = 2  # batches per worker submitted at a time: one running, one waiting
 SOLO_ATTEMPTS = 3  # submissions of a run alone (each with one Dask retry) before it is a failed run
-CONNECT_TIMEOUT_S = 10
-WORKERS_TIMEOUT_S = 60  # to wait for a first worker to join the scheduler
+POLL_S = 0.05  # while no batch finishes, the client's status is looked at this often
 _ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-]*):[0-9]{1,5}")
 
 
@@ -119,118 +120,6 @@ def run_batch(
 # ---------------------------------------------------------------- in the sweep's process
 
 
-@contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """Dask's own log lines and warnings (a lost worker, a closing comm, a busy port) stay off the sweep's stderr;
-    its errors reach us as exceptions."""
-    logger = logging.getLogger("distributed")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            yield
-    finally:
-        logger.setLevel(level)
-
-
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """SIGINT blocked in this thread while a LocalCluster starts: the threads it starts inherit the mask, and so do
-    the worker processes they spawn (also those a nanny restarts later), so a terminal's Ctrl-C, which signals
-    the whole process group, reaches only the sweep (which cancels and closes), not the workers (which would
-    print tracebacks). A Ctrl-C meanwhile waits until the block ends."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    from multiprocessing import resource_tracker
-
-    # Started now, from here: starting it later, from a thread of the cluster, would unblock SIGINT in that thread.
-    resource_tracker.ensure_running()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _connect(scheduler: str, workers: int, scratch: str) -> tuple[Client, LocalCluster | None]:
-    """(client, LocalCluster or None); a LocalCluster's workers keep their scratch files in `scratch`."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise UsageError(
-            "--scheduler: dask.distributed is not installed", notes=[f"install the cluster extra: {EXTRA}"]
-        ) from None
-    if scheduler == "local":
-        cluster = None
-        try:
-            with _sigint_blocked():
-                cluster = LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address="127.0.0.1:0",  # its HTTP server, on a free port of this machine only
-                    silence_logs=logging.CRITICAL,
-                    local_directory=scratch,  # not the shared /tmp/dask-scratch-space
-                )
-            return Client(cluster), cluster
-        except BaseException:  # a Ctrl-C held back while it started lands here
-            if cluster is not None:
-                with contextlib.suppress(Exception):
-                    cluster.close()
-            raise
-    client = _client_within(Client, scheduler)
-    try:
-        client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
-    except (OSError, TimeoutError) as exc:
-        client.close()
-        raise UsageError(
-            f"--scheduler {scheduler}: no worker joined within {WORKERS_TIMEOUT_S} s ({exc or 'timeout'})",
-            notes=[f"start one on each machine with: dask worker {scheduler}"],
-        ) from None
-    return client, None
-
-
-def _client_within(make: type[Client], scheduler: str) -> Client:
-    """A Client of `scheduler`, connected within CONNECT_TIMEOUT_S or an InputError (exit 5) naming the address.
-
-    Dask's own timeout covers the TCP connection, not a peer that accepts and then never answers like a
-    scheduler (an HTTP server waits for a request): the connection is made in a daemon thread, waited for
-    here. Whatever it raises — an HTTP reply read as a frame length (MemoryError), tls:// without Dask's TLS
-    configuration (TypeError), ws:// to a server that is not Dask's (WebSocketError) — is the same error."""
-    import threading
-
-    got: list[Client] = []
-    failed: list[BaseException] = []
-
-    def connect() -> None:
-        try:
-            got.append(make(scheduler, timeout=CONNECT_TIMEOUT_S))
-        except BaseException as exc:  # reported by the waiting thread
-            failed.append(exc)
-
-    thread = threading.Thread(target=connect, name="dnpl-dask-connect", daemon=True)
-    thread.start()
-    thread.join(CONNECT_TIMEOUT_S + 1.0)
-    if got:
-        return got[0]
-    why = (
-        f"{type(failed[0]).__name__}: {failed[0]}"
-        if failed
-        else f"no Dask scheduler answered within {CONNECT_TIMEOUT_S} s"
-    )
-    raise InputError(
-        f"--scheduler {scheduler}: cannot connect: {_shorten(why)}",
-        notes=["start one with: dask scheduler (tls:// also needs Dask's TLS settings, distributed.comm.tls.*)"],
-    )
-
-
-def _shorten(text: str, width: int = 200) -> str:
-    return text if len(text) <= width else text[: width - 1] + "…"
-
-
 def _check_workers(client: Client) -> None:
     """Every worker must run this dnpl: a worker with another version, or none, is refused up front."""
     from dnpl import __version__
@@ -249,7 +138,16 @@ def _check_workers(client: Client) -> None:
 
 
 def _worker_count(client: Client) -> int:
-    return max(1, len(client.scheduler_info().get("workers", {})))
+    """The workers the scheduler has (as the client last heard, every couple of seconds)."""
+    return len(client.scheduler_info().get("workers", {}))
+
+
+def _lost(scheduler: str, why: str) -> ClusterLost:
+    what = "the LocalCluster's scheduler" if scheduler == "local" else "the Dask scheduler"
+    return ClusterLost(
+        f"--scheduler {scheduler}: {why.format(what=what)}",
+        notes=["run it again when the cluster is back"],
+    )
 
 
 class _Batcher:
@@ -310,10 +208,10 @@ def run_cluster(
 
     scratch = tempfile.mkdtemp(prefix="dnpl-dask-") if scheduler == "local" else ""
     try:
-        with _quiet():
-            client, cluster = _connect(scheduler, workers, scratch)
+        with quiet():
+            client, cluster = connect(scheduler, workers, scratch)
             try:
-                return _run(client, jobs, order, __version__, lockstep, saw or _ignore)
+                return _run(client, jobs, order, __version__, lockstep, saw or _ignore, scheduler)
             finally:
                 with contextlib.suppress(Exception):
                     client.close()
@@ -336,20 +234,23 @@ def _run(
     version: str,
     lockstep: int = 1,
     saw: Callable[[int], None] = _ignore,
+    scheduler: str = "local",
 ) -> int:
     from distributed import as_completed
 
     _check_workers(client)
     blobs = [pickle.dumps(job) for job in jobs]
-    workers = seen = _worker_count(client)
+    workers = seen = max(1, _worker_count(client))
     saw(seen)
     order.window = max(order.window, 2 * IN_FLIGHT * workers * MAX_BATCH)  # enough to keep every worker busy
-    checked = time.monotonic()
+    checked = staffed = time.monotonic()  # workers last counted; last seen with a worker
     batcher = _Batcher(order, lockstep)
     retry: deque[tuple[Task, int]] = deque()  # (task, attempts so far): single tasks of batches that failed as a whole
     # future's key → (future, its batch, attempts of a single task)
     flying: dict[Hashable, tuple[Future[Any], list[Task], int | None]] = {}
-    done = as_completed()
+    # Results fetched as they finish, on Dask's event loop: a result whose worker died meanwhile is computed again
+    # there (when a worker is left), while this loop goes on watching the cluster.
+    done = as_completed(with_results=True, raise_errors=False)
 
     def submit() -> None:
         while len(flying) < IN_FLIGHT * workers:
@@ -373,32 +274,56 @@ def _run(
             flying[future.key] = (future, batch, attempts)  # attempts None: a batch of the order
             done.add(future)
 
+    def connected() -> None:
+        # Dask cancels every future when the connection to the scheduler closes, then tries to reconnect (its
+        # client's timeout, 10 s) and closes: the work in flight is gone either way.
+        if client.status != "running":
+            raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)")
+
+    def finished(future: Future[Any], result: Any) -> None:
+        _future, batch, attempts = flying.pop(future.key)
+        if future.status == "finished":
+            records, seconds = result
+            batcher.measured(len(records), seconds)
+            for position, record in records:
+                order.put(position, record)
+            return
+        connected()  # a future cancelled with the connection is no failed batch
+        if attempts is None:
+            retry.extend((task, 0) for task in batch)  # find the run that fails: each alone
+        elif attempts + 1 < SOLO_ATTEMPTS:
+            # A run alone can still die with a worker that another run killed (a worker holds
+            # IN_FLIGHT tasks): only one that fails every attempt is the culprit.
+            retry.append((batch[0], attempts + 1))
+        else:
+            position, _j, index, seed = batch[0]
+            exc = future.exception() if future.status == "error" else None
+            why = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {future.status}"
+            order.put(position, RunRecord(index, seed, error=f"Dask worker failed during the run: {why}"))
+
     try:
         submit()
-        for future in done:
-            _future, batch, attempts = flying.pop(future.key)
-            if future.status == "finished":
-                records, seconds = future.result()
-                batcher.measured(len(records), seconds)
-                for position, record in records:
-                    order.put(position, record)
-            elif attempts is None:
-                retry.extend((task, 0) for task in batch)  # find the run that fails: each alone
-            elif attempts + 1 < SOLO_ATTEMPTS:
-                # A run alone can still die with a worker that another run killed (a worker holds
-                # IN_FLIGHT tasks): only one that fails every attempt is the culprit.
-                retry.append((batch[0], attempts + 1))
-            else:
-                position, _j, index, seed = batch[0]
-                exc = future.exception() if future.status == "error" else None
-                why = f"{type(exc).__name__}: {exc}" if exc is not None else f"the task was {future.status}"
-                order.put(position, RunRecord(index, seed, error=f"Dask worker failed during the run: {why}"))
-            if time.monotonic() - checked > 2.0:  # workers join and leave
-                workers, checked = _worker_count(client), time.monotonic()
+        while flying:
+            ready = done.next_batch(block=False)
+            if not ready:
+                connected()
+                time.sleep(POLL_S)
+            for future, result in ready:
+                finished(future, result)
+            now = time.monotonic()
+            if now - checked > 2.0:  # workers join and leave
+                count, checked = _worker_count(client), now
+                if count:
+                    staffed = now
+                elif now - staffed > WORKERS_TIMEOUT_S:
+                    raise _lost(scheduler, f"{{what}} has had no worker for {WORKERS_TIMEOUT_S} s")
+                workers = max(1, count)
                 seen = max(seen, workers)
                 saw(seen)
                 order.window = max(order.window, 2 * IN_FLIGHT * workers * MAX_BATCH)
             submit()
+    except ClusterLost:
+        raise  # nothing to cancel on a scheduler that is gone
     except BaseException:
         with contextlib.suppress(Exception):
             client.cancel([f for f, _batch, _attempts in flying.values()])

@@ -156,7 +156,7 @@ def format_summary(
         where = f"{head['jobs']} Dask worker{'s' if head['jobs'] != 1 else ''} ({head['scheduler']})"
     lines = [
         f"dnpl sweep: {head['program']}: {head['runs']} runs, seed {head['seed']}, {where}, {head['wall_time_s']:.1f} s"
-        + (" (INTERRUPTED)" if head.get("interrupted") else "")
+        + (" (CLUSTER LOST)" if head.get("cluster_lost") else " (INTERRUPTED)" if head.get("interrupted") else "")
     ]
     n = stats["completed"]
     if rover:
