@@ -213,7 +213,20 @@ def test_a_scheduler_killed_mid_sweep_ends_it_with_the_runs_done_and_no_dask_lin
         "note: run it again when the cluster is back",
     ]
     lines = rows.read_text().splitlines()
-    assert len(lines) == done + 1 and lines[1].startswith("0,") and lines[-1].startswith(f"{done - 1},")
+    indices = [int(line.split(",")[0]) for line in lines[1:]]  # the batches lost in flight leave gaps
+    assert lines[0] == "index,seed,var:x,error" and len(indices) == done and indices == sorted(set(indices))
+
+
+def after_runs(runs: int, act) -> tuple:
+    """A progress(done) that calls `act()` once `runs` runs are done, and the list that gets the moment it did."""
+    acted: list[float] = []
+
+    def progress(done: int) -> None:
+        if done >= runs and not acted:
+            act()
+            acted.append(time.monotonic())
+
+    return progress, acted
 
 
 @pytest.mark.cluster
@@ -221,13 +234,7 @@ def test_the_api_raises_cluster_lost_with_the_partial_result_and_restores_dasks_
     import logging
 
     address, _workers, scheduler = scheduler_and_workers
-    killed: list[float] = []
-
-    def progress(done: int) -> None:
-        if done >= 50 and not killed:
-            scheduler.send_signal(signal.SIGKILL)
-            killed.append(time.monotonic())
-
+    progress, killed = after_runs(50, lambda: scheduler.send_signal(signal.SIGKILL))
     prog = dnpl.load_source(SLOW_RUNS)
     with pytest.raises(dnpl.ClusterLost) as caught:
         dnpl.sweep(prog, 100000, seed=4, batch=1, progress=progress, scheduler=address)
@@ -236,9 +243,29 @@ def test_the_api_raises_cluster_lost_with_the_partial_result_and_restores_dasks_
     assert isinstance(err, dnpl.InputError) and err.exit_code == 5 and "lost the Dask scheduler mid-sweep" in str(err)
     partial = err.partial
     assert partial.interrupted and partial.cluster_lost == err.message and partial.completed >= 50
-    pool = dnpl.sweep(prog, partial.completed, seed=4, jobs=1)
-    assert partial.records[: partial.completed] == pool.records  # the runs done are the pool's runs
+    done = partial.records
+    assert len(done) == partial.completed and [r.index for r in done] == sorted({r.index for r in done})
+    pool = dnpl.sweep(prog, done[-1].index + 1, seed=4, jobs=1).records
+    assert done == [pool[r.index] for r in done]  # the runs done (some lost in flight) are the pool's runs
     assert not logging.getLogger("distributed.client").disabled and not logging.getLogger("distributed").disabled
+
+
+@pytest.mark.cluster
+def test_a_scheduler_that_stops_answering_ends_the_sweep(scheduler_and_workers, monkeypatch):
+    # A stopped scheduler (or one whose machine is cut off) keeps the connection open: only asking it tells.
+    from dnpl.experiments.sweep import cluster
+
+    monkeypatch.setattr(cluster, "PING_S", 1.0)  # 5 s in use
+    monkeypatch.setattr(cluster, "SILENT_S", 3.0)  # 30 s in use
+    address, _workers, scheduler = scheduler_and_workers
+    progress, stopped = after_runs(20, lambda: scheduler.send_signal(signal.SIGSTOP))
+    with pytest.raises(
+        dnpl.ClusterLost, match=r"the Dask scheduler stopped answering \(no answer within 3 s\)"
+    ) as caught:
+        dnpl.sweep(dnpl.load_source(SLOW_RUNS), 100000, seed=4, batch=1, progress=progress, scheduler=address)
+    took = time.monotonic() - stopped[0]
+    scheduler.send_signal(signal.SIGCONT)
+    assert took < 1 + 3 + 10 and caught.value.partial.completed >= 20
 
 
 @pytest.mark.cluster
@@ -247,13 +274,7 @@ def test_a_cluster_left_without_workers_ends_the_sweep(scheduler_and_workers, mo
 
     monkeypatch.setattr(cluster, "WORKERS_TIMEOUT_S", 3)  # 60 s in use
     address, workers, _scheduler = scheduler_and_workers
-    gone: list[float] = []
-
-    def progress(done: int) -> None:
-        if done >= 20 and not gone:
-            for worker in workers:
-                worker.send_signal(signal.SIGKILL)
-            gone.append(time.monotonic())
+    progress, gone = after_runs(20, lambda: [worker.send_signal(signal.SIGKILL) for worker in workers])
 
     with pytest.raises(dnpl.ClusterLost, match="the Dask scheduler has had no worker for 3 s") as caught:
         dnpl.sweep(dnpl.load_source(SLOW_RUNS), 100000, seed=4, batch=1, progress=progress, scheduler=address)

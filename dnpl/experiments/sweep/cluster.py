@@ -50,6 +50,8 @@ MAX_BATCH = 256
 IN_FLIGHT = 2  # batches per worker submitted at a time: one running, one waiting
 SOLO_ATTEMPTS = 3  # submissions of a run alone (each with one Dask retry) before it is a failed run
 POLL_S = 0.05  # while no batch finishes, the client's status is looked at this often
+PING_S = 5.0  # with no batch finished for this long, the scheduler is asked to answer
+SILENT_S = 30.0  # a scheduler that does not answer for this long is lost (stopped, or its machine gone)
 _ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-]*):[0-9]{1,5}")
 
 
@@ -243,7 +245,7 @@ def _run(
     workers = seen = max(1, _worker_count(client))
     saw(seen)
     order.window = max(order.window, 2 * IN_FLIGHT * workers * MAX_BATCH)  # enough to keep every worker busy
-    checked = staffed = time.monotonic()  # workers last counted; last seen with a worker
+    checked = staffed = heard = time.monotonic()  # workers last counted; last seen with a worker; last heard of
     batcher = _Batcher(order, lockstep)
     retry: deque[tuple[Task, int]] = deque()  # (task, attempts so far): single tasks of batches that failed as a whole
     # future's key → (future, its batch, attempts of a single task)
@@ -280,6 +282,19 @@ def _run(
         if client.status != "running":
             raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)")
 
+    def answers() -> None:
+        rpc = client.scheduler
+        try:
+            if rpc is None:
+                raise OSError("the client has no connection to it")
+            client.sync(rpc.identity, callback_timeout=SILENT_S)
+        except Exception as exc:
+            connected()
+            why = (
+                f"no answer within {SILENT_S:g} s" if isinstance(exc, TimeoutError) else f"{type(exc).__name__}: {exc}"
+            )
+            raise _lost(scheduler, f"{{what}} stopped answering ({why})") from None
+
     def finished(future: Future[Any], result: Any) -> None:
         _future, batch, attempts = flying.pop(future.key)
         if future.status == "finished":
@@ -311,6 +326,11 @@ def _run(
             for future, result in ready:
                 finished(future, result)
             now = time.monotonic()
+            if ready:
+                heard = now
+            elif now - heard > PING_S:  # a scheduler that is stopped or cut off keeps its connection open
+                answers()
+                heard = now = time.monotonic()
             if now - checked > 2.0:  # workers join and leave
                 count, checked = _worker_count(client), now
                 if count:
