@@ -17,11 +17,13 @@ from an `Ordered`, records back into it, so the summary, the rows and the progre
 - Ctrl-C (or SIGTERM/SIGHUP, made KeyboardInterrupt by the CLI) cancels the submitted futures.
 - A cluster lost mid-sweep ends it: the client's status is looked at every `POLL_S` while no batch
   finishes, so a scheduler whose connection closes (its process killed, its machine restarted) is
-  `ClusterLost` (exit 5, naming the address) within about a second, and so is a scheduler left with
-  no worker for `WORKERS_TIMEOUT_S`. The runs done so far stay released (their summary, their rows).
+  `ClusterLost` (exit 5, naming the address) within about a second; a scheduler that keeps its
+  connection open but is silent (stopped, its machine cut off) is pinged after `PING_S` without a
+  batch back and lost after `SILENT_S` without an answer; a scheduler left with no worker is lost
+  after `WORKERS_TIMEOUT_S`. The runs done so far stay released (their summary, their rows).
 - Connecting, the LocalCluster, and Dask's quiet logs: `dask_connect`.
 
-dask is imported only here, only when a sweep is given a scheduler.
+dask is imported only here and in `dask_connect`, only when a sweep is given a scheduler.
 """
 
 from __future__ import annotations
