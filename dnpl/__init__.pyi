@@ -15,6 +15,7 @@ from dnpl.engine.run import RunResult as RunResult
 from dnpl.engine.run import Trajectory as Trajectory
 from dnpl.engine.run import load as load
 from dnpl.engine.run import load_source as load_source
+from dnpl.errors import ClusterLost as ClusterLost
 from dnpl.errors import DnplError as DnplError
 from dnpl.errors import DnplRuntimeError as DnplRuntimeError
 from dnpl.errors import DnplSyntaxError as DnplSyntaxError
