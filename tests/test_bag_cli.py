@@ -142,6 +142,7 @@ def test_a_sweep_writes_one_bag_per_run(tmp_path, capsys):
     assert code == 0 and again.read_bytes() == (bags / names[0]).read_bytes()
 
 
+@pytest.mark.slow  # about 5 s: three bag sweeps
 def test_the_bags_folder_is_made_padded_and_checked(tmp_path, capsys):
     deep = tmp_path / "a" / "b"
     code, _, err = dnpl_main(

@@ -307,6 +307,7 @@ def test_fresh_seeds_are_disjoint_from_the_search_seeds():
     assert not {run_seed(7, i) for i in range(40)} & {run_seed(s, i) for i in range(100)}
 
 
+@pytest.mark.slow  # about 8 s: two rover optimisations
 def test_a_small_rover_optimisation_runs_and_is_reproducible(capsys):
     argv = [
         "optimize", CLASSIC_T, "--gbn", GBN, "--param", "l4=0.05:0.3", "--maximize", "success - abs(longitudinal)",

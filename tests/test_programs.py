@@ -230,6 +230,7 @@ def constants_apart(name: str, regenerated: str) -> None:
     assert all(re.fullmatch(r"(t[1-7] = \d|o[1-7] = -?\d)\.\d{4};   // .*", got[k]) for k in changed), name
 
 
+@pytest.mark.slow  # about 15 s: each documented command runs once (the default suite has the fast checks of every shipped file)
 def test_documented_commands_write_every_shipped_file(tmp_path):
     """The fast form of the regeneration block (`fewer`): every command writes its file, and each is what the shipped
     one is made of (the full block: the slow test below)."""

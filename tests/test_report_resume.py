@@ -159,6 +159,7 @@ def test_the_report_api_without_a_folder_returns_the_numbers(small_grid):
     assert kept.interrupted and len(kept.cells) == 1 and kept.meta["cells"] == 4  # the first cell, one run
 
 
+@pytest.mark.slow  # about 15 s: a real report command stopped midway (the API's interruption tests stay in the default suite)
 def test_ctrl_c_to_dnpl_report_leaves_a_marked_partial_report(tmp_path):
     """A real SIGINT to the command: exit 130, the finished cells written and marked, the rerun told."""
     out = tmp_path / "r"

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import dnpl
 import dnpl.gbn
 
@@ -43,6 +45,7 @@ def test_the_installed_package_has_py_typed(tmp_path):
         assert "dnpl/py.typed" in record, "the wheel did not ship dnpl/py.typed"
 
 
+@pytest.mark.slow  # about 10 s: a wheel built and installed, then mypy over a user's script
 def test_a_type_checker_sees_the_installed_api(tmp_path):
     (tmp_path / "mypy.ini").write_text("[mypy]\n")  # this file's settings, not the user's or the project's
     (tmp_path / "user.py").write_text(USER_CODE)
