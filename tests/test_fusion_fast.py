@@ -132,3 +132,25 @@ def test_the_fast_filters_import_neither_filterpy_nor_scipy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_wrap_takes_the_fast_path_with_the_remainders_bits():
+    """`wrap` skips numpy's remainder when every π − a is in [0, 2π): the same bits as the remainder, at the edges
+    of that range and off them, on arrays large enough for the fast path and scalars."""
+    from dnpl.fusion.model import _WRAP_FAST_MIN, wrap
+
+    def reference(a):
+        return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+    rng = np.random.default_rng(24)
+    edges = np.array([np.pi, -np.pi, 0.0, -0.0, np.nextafter(np.pi, 0), np.nextafter(-np.pi, 0)])
+    edges = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf), [1e-300, -1e-300]])
+    for a in (rng.uniform(-np.pi, np.pi, 4000), rng.normal(0, 1e-3, 4000), rng.uniform(-20, 20, 4000), edges):
+        a = np.resize(a, max(len(a), _WRAP_FAST_MIN))
+        assert wrap(a).tobytes() == reference(a).tobytes()
+        for x in a[:50].tolist():
+            assert np.float64(wrap(x)).tobytes() == np.float64(reference(x)).tobytes()
+    with np.errstate(invalid="ignore"):
+        a = np.full(_WRAP_FAST_MIN, np.nan)
+        a[0] = 0.5
+        assert np.isnan(wrap(a)[1:]).all() and wrap(a)[0] == reference(a)[0]

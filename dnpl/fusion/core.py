@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Protocol, SupportsIndex
 import numpy as np
 from numpy.linalg import _umath_linalg
 
-from dnpl.fusion.model import DIM_X, ITH, RobustSqrt, cholesky_up_raw, merwe_weights, process_model, wrap
+from dnpl.fusion.model import DIM_X, ITH, N_SIGMA, RobustSqrt, cholesky_up_raw, merwe_weights, process_model, wrap
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -50,8 +50,14 @@ def sigma_points(X: FloatArray, P: FloatArray, sqrts: SqrtsByFilter) -> FloatArr
         else:
             for k in np.flatnonzero(failed):
                 U[k] = sqrts[k].fallback(M[k])
-    # x ± rows of U; headings stay unwrapped (differences and means wrap them).
-    return X[..., None, :] + np.concatenate((np.zeros_like(U[..., :1, :]), U, -U), axis=-2)
+    # x + 0, x + rows of U, x − rows of U (x + (−u) is x − u to the bit); headings stay unwrapped (differences
+    # and means wrap them).
+    out = np.empty((*U.shape[:-2], N_SIGMA, DIM_X))
+    x = X[..., None, :]
+    np.add(X, 0.0, out=out[..., 0, :])
+    np.add(x, U, out=out[..., 1 : DIM_X + 1, :])
+    np.subtract(x, U, out=out[..., DIM_X + 1 :, :])
+    return out
 
 
 def process_noise(Q_rate: FloatArray, dt: ArrayLike) -> FloatArray:

@@ -53,9 +53,19 @@ def merwe_weights(
     return Wm, Wc, lambda_ + n
 
 
+_TWO_PI = 2.0 * np.pi
+_WRAP_FAST_MIN = 64  # elements from which checking for the fast path pays (its two reductions cost ~2 µs)
+
+
 def wrap(a: FloatArray) -> FloatArray:
-    """Angles (rad, scalar or array) wrapped to (−π, π]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    """Angles (rad, scalar or array) wrapped to (−π, π]: π − ((π − a) mod 2π).
+
+    When every π − a already lies in [0, 2π) the remainder is that number itself (fmod is exact), so a large
+    array skips numpy's slow float remainder: the same bits (tests/test_fusion_core.py checks the edges)."""
+    t = np.pi - a
+    if getattr(t, "size", 0) >= _WRAP_FAST_MIN and t.min() >= 0.0 and t.max() < _TWO_PI:  # NaN: not taken
+        return np.pi - t
+    return np.pi - np.mod(t, _TWO_PI)
 
 
 def residual_x(a: FloatArray, b: FloatArray) -> FloatArray:
