@@ -208,9 +208,11 @@ class BatchUkf:
         number = self._batch_no
         self._batch_no += 1
         self._batches[number] = batch
+        settles = _settles(batch)
+        direct = np.zeros(batch.encoder_mask.shape[1], dtype=bool)
         with np.errstate(invalid="ignore"):
             for j in range(batch.ticks):
-                self._tick(batch, number, j, idx)
+                self._tick(batch, number, j, idx, settles[j], direct)
         n = self.n
         live = set(np.unique(self.pend[:n, :, 0][np.arange(self.pend.shape[1]) < self.pend_n[:n, None]]).tolist())
         self._batches = {k: b for k, b in self._batches.items() if k in live}
@@ -220,11 +222,18 @@ class BatchUkf:
             err = self.sqrts[c].error
             self.diverged.setdefault(self.slot_of[c], err or ValueError("non-finite state or covariance"))
 
-    def _tick(self, b: ReadingBatch, number: int, j: int, idx: np.ndarray) -> None:
+    def _tick(
+        self, b: ReadingBatch, number: int, j: int, idx: np.ndarray, settles: np.ndarray, direct: np.ndarray
+    ) -> None:
         """Tick j of `b` (batch `number`) for the filters in columns `idx` (row r of `b` is column idx[r]).
 
         `_UkfFusion._group` on arrays: encoders at rest after encoders at rest replay the pending epochs first;
-        encoders moving drop the saved state; an epoch without encoders is pending while a state is saved."""
+        encoders moving drop the saved state; an epoch without encoders is pending while a state is saved.
+
+        `settles[r]`: row r's next encoder reading in `b` is at rest, so its pending epochs would be replayed with
+        zero-velocity updates when it comes; a filter with a saved state replays them now instead, and its epochs
+        up to that reading get their zero-velocity update at once (`direct[r]`): the same epochs, in the same
+        order, from the same state, as the replay would do, without the epochs it would throw away."""
         enc_m, imu_m, son_m = b.encoder_mask[j], b.imu_mask[j], b.sonar_mask[j]
         active = (enc_m | imu_m | son_m) & ~self.dead[idx]
         if not active.any():
@@ -234,15 +243,22 @@ class BatchUkf:
         enc = b.encoder[j, rows]
         has_enc = enc_m[rows]
         at_rest = has_enc & (enc[:, 0] == 0.0) & (enc[:, 1] == 0.0)
-        replay = at_rest & self.rest[cols]
+        early = ~has_enc & settles[rows] & self.rest[cols]
+        replay = (at_rest | early) & self.rest[cols]
         if replay.any():
             self._replay(cols[replay])
+            if early.any():
+                self.rest[cols[early]] = False  # its pending epochs are done; the next ones go straight
+                self.pend_n[cols[early]] = 0
+                direct[rows[early]] = True
+        zupt = at_rest | (direct[rows] & ~has_enc)
         U = b.sonar_unit.shape[2]
-        ep = Epoch(cols, b.time_s(j)[rows], b.imu[j, rows], imu_m[rows], enc, has_enc & ~at_rest, at_rest,
+        ep = Epoch(cols, b.time_s(j)[rows], b.imu[j, rows], imu_m[rows], enc, has_enc & ~at_rest, zupt,
                     b.sonar_unit[j, rows], b.sonar_echo[j, rows], b.sonar_range[j, rows],
                     son_m[rows] if U else np.zeros(len(rows), dtype=bool))  # fmt: skip
         self._epoch(ep)
         self.pend_n[cols[has_enc]] = 0
+        direct[rows[has_enc]] = False
         waiting = ~has_enc & self.rest[cols]
         if waiting.any():
             w = cols[waiting]
@@ -405,3 +421,12 @@ class BatchUkf:
         X, P = core.update(self.X[c], self.P[c], sig, sigmas_h, z, R, centre_in_S=not n)
         self.X[c], self.P[c] = X, P
         self.fresh[c] = False
+
+
+def _settles(b: ReadingBatch) -> np.ndarray:
+    """(ticks, K): whether each run's next encoder reading after that tick, within `b`, reads both wheels at rest."""
+    rest = b.encoder_mask & (b.encoder[..., 0] == 0.0) & (b.encoder[..., 1] == 0.0)
+    out = np.zeros_like(rest)
+    for j in range(b.ticks - 2, -1, -1):
+        out[j] = np.where(b.encoder_mask[j + 1], rest[j + 1], out[j + 1])
+    return out
