@@ -425,7 +425,7 @@ class BatchUkf:
 
 def _settles(b: ReadingBatch) -> np.ndarray:
     """(ticks, K): whether each run's next encoder reading after that tick, within `b`, reads both wheels at rest."""
-    rest = b.encoder_mask & (b.encoder[..., 0] == 0.0) & (b.encoder[..., 1] == 0.0)
+    rest: np.ndarray = b.encoder_mask & (b.encoder[..., 0] == 0.0) & (b.encoder[..., 1] == 0.0)
     out = np.zeros_like(rest)
     for j in range(b.ticks - 2, -1, -1):
         out[j] = np.where(b.encoder_mask[j + 1], rest[j + 1], out[j + 1])
