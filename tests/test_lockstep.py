@@ -6,6 +6,7 @@ runtime error, the step bound, the simulated-time bound, a diverged filter — f
 from __future__ import annotations
 
 import functools
+import gc
 import math
 from pathlib import Path
 
@@ -257,3 +258,23 @@ def test_an_exception_in_a_run_is_its_value_and_the_others_go_on():
     with pytest.raises(RuntimeError, match="boom"):
         while lockstep.running:
             lockstep.step()
+    assert gc.get_freeze_count() == 0  # what a step froze is unfrozen when a run's exception escapes it
+
+
+def test_runs_leave_no_cyclic_garbage_and_nothing_frozen():
+    """A Lockstep freezes what its runs keep between steps (out of the collector's walks), and unfreezes it when the
+    last run ends; a run that ended leaves nothing that only a collection would free (seat and greenlet let go)."""
+    options = RunOptions()
+    runs = [(options, s) for s in SEEDS] * 2
+    together(PARKING, runs[:2], 2)  # warm: caches filled once
+    gc.collect()
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        got = together(PARKING, runs, 3)
+        assert gc.get_freeze_count() == 0
+        assert gc.collect() == 0
+    finally:
+        if collecting:
+            gc.enable()
+    assert got == [alone(PARKING, o, s) for o, s in runs]

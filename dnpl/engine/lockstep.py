@@ -17,12 +17,20 @@ of the same run alone (`dnpl run --seed S`): its draws come from its own generat
 batched rover and filter are the single ones' arithmetic to the bit (tests/test_lockstep.py), and a run that
 fails (a runtime error, the step or simulated-time bound, a diverged filter) ends alone, as it would alone.
 
+The cyclic garbage collector: K live runs hold a large, long-lived heap (each run's compiled program is some
+hundreds of closures and cells), and Python's collector walks all of it at each full collection, which comes
+each time that heap has grown by a quarter: about a fifth of a batch's time at K = 256. So the objects alive
+after new runs start are frozen (`gc.freeze`: left out of collections), and once as many runs as the batch
+held have ended since the last time, everything is unfrozen and collected once; nothing stays frozen after the
+last run ends. Only when garbage is reclaimed changes, never what a run computes.
+
 A run's wall-time limit (`--time-limit`) counts the time its own program ran plus its share of each batched step
 (the step's time over the runs in it), not the time it waited while the other runs ran theirs.
 """
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
@@ -126,6 +134,8 @@ class Lockstep(Generic[T]):
         self._handles: dict[int, Handle[T]] = {}  # id(seat) → its handle
         self._ended: list[tuple[Handle[T], T]] = []
         self.running = 0
+        self._turnover = 0  # runs ended since the last full collection
+        self._largest = 0  # the most runs alive at once since then
 
     def start(self, fn: Callable[[World], T]) -> Handle[T]:
         """A run `fn(world)`, started at the next `step` (`world` builds its seat when it binds the rover)."""
@@ -142,15 +152,33 @@ class Lockstep(Generic[T]):
         An exception that escapes a run's `fn` is raised here (after the bench's other runs stop at their next
         control cycle, they stay suspended: the Lockstep is then unusable)."""
         new, self._new = self._new, []
-        for handle, fn in new:
-            seat = handle.seat
-            seat.run = greenlet.greenlet(self._body(seat, fn))
-            self._resume(seat)
-        for bench in list(self._benches.values()):
-            if bench.seats:
-                self._advance(bench)
+        try:
+            for handle, fn in new:
+                seat = handle.seat
+                seat.run = greenlet.greenlet(self._body(seat, fn))
+                self._resume(seat)
+            for bench in list(self._benches.values()):
+                if bench.seats:
+                    self._advance(bench)
+        except BaseException:
+            gc.unfreeze()
+            raise
         ended, self._ended = self._ended, []
+        self._collect(len(ended))
         return ended
+
+    def _collect(self, ended: int) -> None:
+        """Unfreeze and collect once the batch has turned over (see the module's docstring), or the last run ended."""
+        self._largest = max(self._largest, self.running + ended)
+        self._turnover += ended
+        if self.running == 0:
+            gc.unfreeze()
+        elif self._turnover >= self._largest:
+            gc.unfreeze()
+            gc.collect()
+            self._turnover = self._largest = 0
+        else:
+            gc.freeze()  # what the runs keep (and all else alive) out of the collector's walks
 
     # -- inside a run ---------------------------------------------------------------------
 
@@ -270,6 +298,9 @@ class Lockstep(Generic[T]):
                 bench.filters.remove(seat.slot)
         self.running -= 1
         self._ended.append((self._handles.pop(id(seat)), value))
+        # the seat, its greenlet and the run's closures refer to each other: without those references what the
+        # run leaves is freed at once, not by a collection
+        seat.run = seat.rt = seat.bench = seat.estimator = seat.rover = None
 
 
 def _diverged(why: BaseException) -> BaseException:
