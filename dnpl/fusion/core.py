@@ -74,6 +74,8 @@ def predict(
     """(X, P) propagated by dt (a float, or (K, 1) per filter) through the process model, plus Q (K, 7, 7).
 
     One filter's X (7,), P (7, 7) and Q (7, 7) work too (the single filter), with the same numbers."""
+    if np.ndim(dt) == 2:  # (K, 1) → (K, 15): the model's columns (K, 15) then run as one loop each, not K of 15
+        dt = np.repeat(dt, N_SIGMA, axis=1)
     f = process_model(sigma_points(X, P, sqrts), dt)
     m = WM @ f
     th0 = f[..., 0, ITH]
