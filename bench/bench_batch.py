@@ -10,7 +10,7 @@ average. The report line also gives the wall time `dnpl report --runs 200` would
 machine, scaled from the measured grid's CPU time (an estimate, said so).
 Targets (issue 24): parking ≥ 10× the runs/s of --batch 1, with --sonar ≥ 5×; the report under 5 minutes.
 
-Run: nice -n 10 .venv/bin/python bench/bench_batch.py [--runs 256] [--batch 16,64,256] [--report 4]
+Run: nice -n 10 .venv/bin/python bench/bench_batch.py [--runs 256,1024] [--batch 16,64,256] [--report 4]
 """
 
 from __future__ import annotations
@@ -126,7 +126,11 @@ def report(runs: int, repeats: int, jobs: int) -> int:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--runs", type=int, default=256, help="runs of each parking sweep (0: none)")
+    ap.add_argument(
+        "--runs",
+        default="256",
+        help="runs of each parking sweep, comma-separated (e.g. 256,1024: a sweep that refills its batches too; 0: none)",
+    )
     ap.add_argument("--batch", default="16,64,256", help="the Ks compared with --batch 1 (comma-separated)")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--report", type=int, default=0, metavar="N", help="also the report's grid at N runs a cell")
@@ -135,10 +139,10 @@ def main() -> int:
     batches = [int(k) for k in opts.batch.split(",") if int(k) != 1]
     print(f"cores: {os.cpu_count()}, default K: {DEFAULT_BATCH}, load average before: {load()}")
     status = 0
-    if opts.runs:  # --runs 0: the report's grid alone
-        status |= parking(opts.runs, batches, opts.repeats, False)
-        if not opts.no_sonar:
-            status |= parking(opts.runs, batches, opts.repeats, True)
+    sizes = [int(n) for n in opts.runs.split(",") if int(n) > 0]  # --runs 0: the report's grid alone
+    for sonar in (False, True)[: 1 if opts.no_sonar else 2]:
+        for runs in sizes:
+            status |= parking(runs, batches, opts.repeats, sonar)
     if opts.report:
         status |= report(opts.report, opts.repeats, os.cpu_count() or 1)
     return status

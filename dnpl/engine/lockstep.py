@@ -18,11 +18,13 @@ batched rover and filter are the single ones' arithmetic to the bit (tests/test_
 fails (a runtime error, the step or simulated-time bound, a diverged filter) ends alone, as it would alone.
 
 The cyclic garbage collector: K live runs hold a large, long-lived heap (each run's compiled program is some
-hundreds of closures and cells), and Python's collector walks all of it at each full collection, which comes
-each time that heap has grown by a quarter: about a fifth of a batch's time at K = 256. So the objects alive
-after new runs start are frozen (`gc.freeze`: left out of collections), and once as many runs as the batch
-held have ended since the last time, everything is unfrozen and collected once; nothing stays frozen after the
-last run ends. Only when garbage is reclaimed changes, never what a run computes.
+hundreds of closures and cells, its log a row per control cycle), and Python's collector walks all of it at each
+full collection, which comes each time that heap has grown by a quarter: about a fifth of a batch's time at
+K = 256. A run makes no cyclic garbage (an ended run's seat lets go of its greenlet and its closures), so the
+collector is paused within a step, what is alive after it is frozen (`gc.freeze`: left out of collections), and
+once as many runs as the batch held have ended since the last time, everything is unfrozen and collected once;
+nothing stays frozen after the last run ends, and a collector that was off stays off. Only when garbage is
+reclaimed changes, never what a run computes.
 
 A run's wall-time limit (`--time-limit`) counts the time its own program ran plus its share of each batched step
 (the step's time over the runs in it), not the time it waited while the other runs ran theirs.
@@ -152,6 +154,8 @@ class Lockstep(Generic[T]):
         An exception that escapes a run's `fn` is raised here (after the bench's other runs stop at their next
         control cycle, they stay suspended: the Lockstep is then unusable)."""
         new, self._new = self._new, []
+        collecting = gc.isenabled()
+        gc.disable()  # within a step the runs make no cyclic garbage; what they keep is frozen after it
         try:
             for handle, fn in new:
                 seat = handle.seat
@@ -160,11 +164,14 @@ class Lockstep(Generic[T]):
             for bench in list(self._benches.values()):
                 if bench.seats:
                     self._advance(bench)
+            ended, self._ended = self._ended, []
+            self._collect(len(ended))
         except BaseException:
             gc.unfreeze()
             raise
-        ended, self._ended = self._ended, []
-        self._collect(len(ended))
+        finally:
+            if collecting:
+                gc.enable()
         return ended
 
     def _collect(self, ended: int) -> None:
