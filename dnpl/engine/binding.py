@@ -101,6 +101,7 @@ class RoverSession:
         estimator: Any = None,
         step: Callable[[float, float], None] | None = None,
         record: bool = False,
+        trajectory: bool = True,
     ) -> None:
         from dnpl.engine.engine import Engine
         from dnpl.engine.motion import Driver
@@ -148,8 +149,11 @@ class RoverSession:
             from dnpl.ros.recording import Recorder
 
             driven = self.recorder = Recorder(self.rover)
-        # The log is one row per 0.1 s control cycle (≈ 250 per parking): kept always, it is the run's trajectory.
-        self.driver = Driver(driven, self.estimator, max_sim_time_s=options.max_sim_time, keep_log=True, step=step)
+        # The log is one row per 0.1 s control cycle (≈ 250 per parking), the run's trajectory: kept unless
+        # `trajectory` is False (a sweep's record has no use for it).
+        self.driver = Driver(
+            driven, self.estimator, max_sim_time_s=options.max_sim_time, keep_log=trajectory, step=step
+        )
         if self.recorder is not None:
             own, recorder, est = self.driver.step_here, self.recorder, self.estimator
 

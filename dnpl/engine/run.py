@@ -120,7 +120,7 @@ class RunResult:
     targets: list[float] | None = None  # the GBN targets after the last resampling, m or rad
     executed: list[float] | None = None  # the executed value of each motion, m or rad
     sensed: list[Pose] | None = None  # the estimate in the spot's frame (m, m, rad) at the start and after each motion
-    trajectory: Trajectory | None = None
+    trajectory: Trajectory | None = None  # None also for a run made with execute(..., trajectory=False)
     sonar: dict[str, Any] | None = None  # with --sonar: outlier_prob, readings, outliers and RangeCounts' four counts
     session: RoverSession | None = field(default=None, repr=False)  # scene, rover, estimator, driver, engine
 
@@ -273,6 +273,7 @@ def execute(
     scene: Scene | None = None,
     rover: RoverInterface | None = None,
     record: bool = False,
+    trajectory: bool = True,
 ) -> RunResult:
     """Run a linked program once with generator seed `seed`; printed lines are kept and also written to `out`.
 
@@ -282,7 +283,8 @@ def execute(
     (`dnpl.engine.lockstep`: a seat in a batch of runs); None builds its own.
     `scene`: the run's scene, already read (else the options' `--scene` file, else the default scene). `rover`: a
     rover to drive instead of the simulated one (which the options' perturbations build: they are refused with
-    one). `record`: keep what a ROS bag of the run needs (`RunResult.write_bag`)."""
+    one). `record`: keep what a ROS bag of the run needs (`RunResult.write_bag`). `trajectory`: keep the Driver's
+    log, a row per control cycle, as `RunResult.trajectory` (False: None; a sweep's record does not use it)."""
     if rover is not None:
         from dnpl.engine.options import refuse_simulator_options
 
@@ -299,7 +301,7 @@ def execute(
         from dnpl.engine.binding import RoverSession
 
         seat = {"rover": rover} if world is None else world(options.rover, rt)
-        session = RoverSession(options.rover, rt.rng, gbn, scene=scene, record=record, **seat)
+        session = RoverSession(options.rover, rt.rng, gbn, scene=scene, record=record, trajectory=trajectory, **seat)
         session.bind(rt)
     denotation = install(rt, linked)
     denotation(rt.globals)
@@ -315,7 +317,7 @@ def execute(
         result.sim_time, result.resamples = o.sim_time, o.resamples
         result.targets, result.executed = o.targets, o.executed
         result.sensed = [Pose(*p) for p in o.sensed]
-        result.trajectory = _trajectory(session.driver.log)
+        result.trajectory = _trajectory(session.driver.log) if trajectory else None
         result.sonar = session.sonar_summary()
         result.session = session
     return result

@@ -135,7 +135,15 @@ def run_one(job: Job, index: int, seed: int, crash: int | None = None, world: Wo
         linked, gbn = linked_job(job)
         bags = job.bags
         result = execute(
-            job.name, linked, job.options, seed, gbn=gbn, world=world, scene=job.scene, record=bags is not None
+            job.name,
+            linked,
+            job.options,
+            seed,
+            gbn=gbn,
+            world=world,
+            scene=job.scene,
+            record=bags is not None,
+            trajectory=False,  # the record keeps no trajectory
         )
         if bags is not None and result.session is not None:
             result.write_bag(bags.path(index, seed), dict(bags.remap))
