@@ -30,7 +30,17 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from dnpl.fusion import core
-from dnpl.fusion.batch_parts import Epoch, FilterView, Gated, GuardedSqrt, Sqrts, block_diag, diag
+from dnpl.fusion.batch_parts import (
+    Epoch,
+    FilterView,
+    Gated,
+    GuardedSqrt,
+    Sqrts,
+    block_diag,
+    diag,
+    pending_epoch,
+    settles_of,
+)
 from dnpl.fusion.estimators import prior
 from dnpl.fusion.model import (
     DIM_X,
@@ -208,7 +218,7 @@ class BatchUkf:
         number = self._batch_no
         self._batch_no += 1
         self._batches[number] = batch
-        settles = _settles(batch)
+        settles = settles_of(batch)
         direct = np.zeros(batch.encoder_mask.shape[1], dtype=bool)
         with np.errstate(invalid="ignore"):
             for j in range(batch.ticks):
@@ -280,29 +290,8 @@ class BatchUkf:
         self.counts[cols] = self.rcounts[cols]  # the replay counts its readings again
         self.fresh[cols] = False
         for i in range(int(self.pend_n[cols].max())):
-            self._epoch(self._pending(cols[self.pend_n[cols] > i], i))
-
-    def _pending(self, cols: np.ndarray, i: int) -> Epoch:
-        """The i-th pending epoch of the filters in `cols`, with a zero-velocity update."""
-        refs = self.pend[cols, i]
-        parts = []
-        for number in np.unique(refs[:, 0]).tolist():
-            m = np.flatnonzero(refs[:, 0] == number)
-            b, js, rs = self._batches[number], refs[m, 1], refs[m, 2]
-            parts.append((m, b, js, rs))
-        U = max(b.sonar_unit.shape[2] for _, b, _, _ in parts)
-        K = len(cols)
-        t, imu, imu_m = np.zeros(K), np.zeros((K, 2)), np.zeros(K, dtype=bool)
-        unit, echo, rng, son_m = np.zeros((K, U), np.int64), np.zeros((K, U), bool), np.zeros((K, U)), np.zeros(K, bool)
-        for m, b, js, rs in parts:
-            t[m] = (b.tick0[rs] + js + 1) / b.rate_hz
-            imu[m], imu_m[m] = b.imu[js, rs], b.imu_mask[js, rs]
-            u = b.sonar_unit.shape[2]
-            if u:
-                unit[m, :u], echo[m, :u], rng[m, :u] = b.sonar_unit[js, rs], b.sonar_echo[js, rs], b.sonar_range[js, rs]
-                son_m[m] = b.sonar_mask[js, rs]
-        none = np.zeros(K, dtype=bool)
-        return Epoch(cols, t, imu, imu_m, np.zeros((K, 2)), none, ~none, unit, echo, rng, son_m)
+            c = cols[self.pend_n[cols] > i]
+            self._epoch(pending_epoch(c, self.pend[c, i], self._batches))
 
     def _ix(self, cols: np.ndarray) -> slice | np.ndarray:
         """Columns `cols` (ascending) as a slice when they are consecutive: views instead of copies."""
@@ -421,12 +410,3 @@ class BatchUkf:
         X, P = core.update(self.X[c], self.P[c], sig, sigmas_h, z, R, centre_in_S=not n)
         self.X[c], self.P[c] = X, P
         self.fresh[c] = False
-
-
-def _settles(b: ReadingBatch) -> np.ndarray:
-    """(ticks, K): whether each run's next encoder reading after that tick, within `b`, reads both wheels at rest."""
-    rest: np.ndarray = b.encoder_mask & (b.encoder[..., 0] == 0.0) & (b.encoder[..., 1] == 0.0)
-    out = np.zeros_like(rest)
-    for j in range(b.ticks - 2, -1, -1):
-        out[j] = np.where(b.encoder_mask[j + 1], rest[j + 1], out[j + 1])
-    return out

@@ -1,5 +1,6 @@
-"""The parts of a `dnpl.fusion.batch.BatchUkf`: one epoch's readings for some filters, the gate's outcome, the
-filters' guarded square roots, stacked block-diagonal noise, and one filter seen as an estimator (`FilterView`)."""
+"""The parts of a `dnpl.fusion.batch.BatchUkf`: one epoch's readings for some filters (a pending one rebuilt from
+its readings; which runs settle), the gate's outcome, the filters' guarded square roots, stacked block-diagonal
+noise, and one filter seen as an estimator (`FilterView`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from dnpl.fusion.model import IB, ITH, IV, IW, IX, IY, RobustSqrt
 from dnpl.fusion.ranges import VERDICTS, RangeCounts
 from dnpl.geometry import Pose
+from dnpl.readings import ReadingBatch
 
 if TYPE_CHECKING:
     from dnpl.geometry import FloatArray
@@ -88,6 +90,38 @@ def block_diag(blocks: Sequence[FloatArray]) -> FloatArray:
         k = b.shape[1]
         out[:, i : i + k, i : i + k] = b
         i += k
+    return out
+
+
+def pending_epoch(cols: np.ndarray, refs: np.ndarray, batches: dict[int, ReadingBatch]) -> Epoch:
+    """The pending epochs `refs` ((batch number, tick, row) each, of `batches`) of the filters in `cols`, with a
+    zero-velocity update."""
+    parts = []
+    for number in np.unique(refs[:, 0]).tolist():
+        m = np.flatnonzero(refs[:, 0] == number)
+        b, js, rs = batches[number], refs[m, 1], refs[m, 2]
+        parts.append((m, b, js, rs))
+    U = max(b.sonar_unit.shape[2] for _, b, _, _ in parts)
+    K = len(cols)
+    t, imu, imu_m = np.zeros(K), np.zeros((K, 2)), np.zeros(K, dtype=bool)
+    unit, echo, rng, son_m = np.zeros((K, U), np.int64), np.zeros((K, U), bool), np.zeros((K, U)), np.zeros(K, bool)
+    for m, b, js, rs in parts:
+        t[m] = (b.tick0[rs] + js + 1) / b.rate_hz
+        imu[m], imu_m[m] = b.imu[js, rs], b.imu_mask[js, rs]
+        u = b.sonar_unit.shape[2]
+        if u:
+            unit[m, :u], echo[m, :u], rng[m, :u] = b.sonar_unit[js, rs], b.sonar_echo[js, rs], b.sonar_range[js, rs]
+            son_m[m] = b.sonar_mask[js, rs]
+    none = np.zeros(K, dtype=bool)
+    return Epoch(cols, t, imu, imu_m, np.zeros((K, 2)), none, ~none, unit, echo, rng, son_m)
+
+
+def settles_of(b: ReadingBatch) -> np.ndarray:
+    """(ticks, K): whether each run's next encoder reading after that tick, within `b`, reads both wheels at rest."""
+    rest: np.ndarray = b.encoder_mask & (b.encoder[..., 0] == 0.0) & (b.encoder[..., 1] == 0.0)
+    out = np.zeros_like(rest)
+    for j in range(b.ticks - 2, -1, -1):
+        out[j] = np.where(b.encoder_mask[j + 1], rest[j + 1], out[j + 1])
     return out
 
 
