@@ -30,7 +30,17 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from dnpl.fusion import core
-from dnpl.fusion.batch_parts import Epoch, FilterView, Gated, GuardedSqrt, Sqrts, block_diag, diag
+from dnpl.fusion.batch_parts import (
+    Epoch,
+    FilterView,
+    Gated,
+    GuardedSqrt,
+    Sqrts,
+    block_diag,
+    diag,
+    pending_epoch,
+    settles_of,
+)
 from dnpl.fusion.estimators import prior
 from dnpl.fusion.model import (
     DIM_X,
@@ -208,9 +218,11 @@ class BatchUkf:
         number = self._batch_no
         self._batch_no += 1
         self._batches[number] = batch
+        settles = settles_of(batch)
+        direct = np.zeros(batch.encoder_mask.shape[1], dtype=bool)
         with np.errstate(invalid="ignore"):
             for j in range(batch.ticks):
-                self._tick(batch, number, j, idx)
+                self._tick(batch, number, j, idx, settles[j], direct)
         n = self.n
         live = set(np.unique(self.pend[:n, :, 0][np.arange(self.pend.shape[1]) < self.pend_n[:n, None]]).tolist())
         self._batches = {k: b for k, b in self._batches.items() if k in live}
@@ -220,11 +232,18 @@ class BatchUkf:
             err = self.sqrts[c].error
             self.diverged.setdefault(self.slot_of[c], err or ValueError("non-finite state or covariance"))
 
-    def _tick(self, b: ReadingBatch, number: int, j: int, idx: np.ndarray) -> None:
+    def _tick(
+        self, b: ReadingBatch, number: int, j: int, idx: np.ndarray, settles: np.ndarray, direct: np.ndarray
+    ) -> None:
         """Tick j of `b` (batch `number`) for the filters in columns `idx` (row r of `b` is column idx[r]).
 
         `_UkfFusion._group` on arrays: encoders at rest after encoders at rest replay the pending epochs first;
-        encoders moving drop the saved state; an epoch without encoders is pending while a state is saved."""
+        encoders moving drop the saved state; an epoch without encoders is pending while a state is saved.
+
+        `settles[r]`: row r's next encoder reading in `b` is at rest, so its pending epochs would be replayed with
+        zero-velocity updates when it comes; a filter with a saved state replays them now instead, and its epochs
+        up to that reading get their zero-velocity update at once (`direct[r]`): the same epochs, in the same
+        order, from the same state, as the replay would do, without the epochs it would throw away."""
         enc_m, imu_m, son_m = b.encoder_mask[j], b.imu_mask[j], b.sonar_mask[j]
         active = (enc_m | imu_m | son_m) & ~self.dead[idx]
         if not active.any():
@@ -234,15 +253,22 @@ class BatchUkf:
         enc = b.encoder[j, rows]
         has_enc = enc_m[rows]
         at_rest = has_enc & (enc[:, 0] == 0.0) & (enc[:, 1] == 0.0)
-        replay = at_rest & self.rest[cols]
+        early = ~has_enc & settles[rows] & self.rest[cols]
+        replay = (at_rest | early) & self.rest[cols]
         if replay.any():
             self._replay(cols[replay])
+            if early.any():
+                self.rest[cols[early]] = False  # its pending epochs are done; the next ones go straight
+                self.pend_n[cols[early]] = 0
+                direct[rows[early]] = True
+        zupt = at_rest | (direct[rows] & ~has_enc)
         U = b.sonar_unit.shape[2]
-        ep = Epoch(cols, b.time_s(j)[rows], b.imu[j, rows], imu_m[rows], enc, has_enc & ~at_rest, at_rest,
+        ep = Epoch(cols, b.time_s(j)[rows], b.imu[j, rows], imu_m[rows], enc, has_enc & ~at_rest, zupt,
                     b.sonar_unit[j, rows], b.sonar_echo[j, rows], b.sonar_range[j, rows],
                     son_m[rows] if U else np.zeros(len(rows), dtype=bool))  # fmt: skip
         self._epoch(ep)
         self.pend_n[cols[has_enc]] = 0
+        direct[rows[has_enc]] = False
         waiting = ~has_enc & self.rest[cols]
         if waiting.any():
             w = cols[waiting]
@@ -264,29 +290,8 @@ class BatchUkf:
         self.counts[cols] = self.rcounts[cols]  # the replay counts its readings again
         self.fresh[cols] = False
         for i in range(int(self.pend_n[cols].max())):
-            self._epoch(self._pending(cols[self.pend_n[cols] > i], i))
-
-    def _pending(self, cols: np.ndarray, i: int) -> Epoch:
-        """The i-th pending epoch of the filters in `cols`, with a zero-velocity update."""
-        refs = self.pend[cols, i]
-        parts = []
-        for number in np.unique(refs[:, 0]).tolist():
-            m = np.flatnonzero(refs[:, 0] == number)
-            b, js, rs = self._batches[number], refs[m, 1], refs[m, 2]
-            parts.append((m, b, js, rs))
-        U = max(b.sonar_unit.shape[2] for _, b, _, _ in parts)
-        K = len(cols)
-        t, imu, imu_m = np.zeros(K), np.zeros((K, 2)), np.zeros(K, dtype=bool)
-        unit, echo, rng, son_m = np.zeros((K, U), np.int64), np.zeros((K, U), bool), np.zeros((K, U)), np.zeros(K, bool)
-        for m, b, js, rs in parts:
-            t[m] = (b.tick0[rs] + js + 1) / b.rate_hz
-            imu[m], imu_m[m] = b.imu[js, rs], b.imu_mask[js, rs]
-            u = b.sonar_unit.shape[2]
-            if u:
-                unit[m, :u], echo[m, :u], rng[m, :u] = b.sonar_unit[js, rs], b.sonar_echo[js, rs], b.sonar_range[js, rs]
-                son_m[m] = b.sonar_mask[js, rs]
-        none = np.zeros(K, dtype=bool)
-        return Epoch(cols, t, imu, imu_m, np.zeros((K, 2)), none, ~none, unit, echo, rng, son_m)
+            c = cols[self.pend_n[cols] > i]
+            self._epoch(pending_epoch(c, self.pend[c, i], self._batches))
 
     def _ix(self, cols: np.ndarray) -> slice | np.ndarray:
         """Columns `cols` (ascending) as a slice when they are consecutive: views instead of copies."""
