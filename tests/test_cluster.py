@@ -313,6 +313,58 @@ def test_a_tls_address_without_dasks_tls_settings_is_exit_5_naming_it(capsys):
     assert "Traceback" not in err and len(err.splitlines()) == 2
 
 
+@contextlib.contextmanager
+def _http_peer():
+    """A TCP port where an HTTP server (or proxy) answers whatever it is sent with a 400 reply and closes."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.2)
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:  # the timeout, or the socket closed
+                continue
+            with conn:
+                conn.settimeout(2.0)
+                try:
+                    conn.recv(65536)
+                    conn.sendall(
+                        b"HTTP/1.1 400 Bad Request\r\nContent-Length: 11\r\nConnection: close\r\n\r\nBad Request"
+                    )
+                except OSError:
+                    pass
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield server.getsockname()[1]
+    finally:
+        stop.set()
+        thread.join(2.0)
+        server.close()
+
+
+@pytest.mark.cluster
+@pytest.mark.parametrize("protocol", ["tcp", "ws"])
+def test_an_http_server_at_the_address_is_exit_5_naming_it(capsys, protocol):
+    # Was exit 1: tcp:// read the HTTP reply as a frame length (MemoryError, 3 EiB), ws:// a WebSocketError.
+    with _http_peer() as port:
+        start = time.monotonic()
+        code, _out, err = dnpl_main(
+            capsys, "sweep", "-c", "x = 1", "--runs", "2", "--scheduler", f"{protocol}://127.0.0.1:{port}"
+        )
+        took = time.monotonic() - start
+    assert code == 5 and f"error: --scheduler {protocol}://127.0.0.1:{port}: cannot connect: " in err, err
+    assert "Traceback" not in err and len(err.splitlines()) == 2 and took < 30
+
+
 @pytest.mark.cluster
 def test_a_peer_that_never_answers_ends_within_the_connect_timeout(capsys):
     # Was still waiting at 280 s with an HTTP server at the address.
