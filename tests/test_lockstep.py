@@ -278,3 +278,42 @@ def test_runs_leave_no_cyclic_garbage_and_nothing_frozen():
         if collecting:
             gc.enable()
     assert got == [alone(PARKING, o, s) for o, s in runs]
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_the_collector_is_left_as_it_was_and_a_hosts_freeze_kept(enabled):
+    """A Lockstep pauses the process's collector within a step: on or off before, it is the same after; what the
+    host froze itself (before a fork, say) stays frozen."""
+    options = RunOptions()
+    runs = [(options, s) for s in SEEDS]
+    host = [[k] for k in range(1000)]  # what the host keeps, and freezes
+    before = gc.isenabled()
+    gc.freeze()
+    try:
+        (gc.enable if enabled else gc.disable)()
+        got = together(PARKING, runs, 2)
+        assert gc.isenabled() is enabled
+        tracked = {id(o) for o in gc.get_objects()}  # the permanent generation's objects are not among them
+        assert id(host) not in tracked and not any(id(h) in tracked for h in host)
+    finally:
+        gc.unfreeze()
+        (gc.enable if before else gc.disable)()
+    assert got == [alone(PARKING, o, s) for o, s in runs]
+
+
+def test_locksteps_in_two_threads_leave_the_collector_on():
+    """Two Locksteps stepping at once in two threads (a Dask worker's tasks): the collector is on again after both,
+    and each thread's runs are its runs alone."""
+    import threading
+
+    options = RunOptions()
+    runs = [(options, s) for s in SEEDS]
+    got: dict[int, list] = {}
+    assert gc.isenabled()
+    threads = [threading.Thread(target=lambda k=k: got.__setitem__(k, together(PARKING, runs, 2))) for k in (0, 1)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    assert got[0] == got[1] == [alone(PARKING, o, s) for o, s in runs]

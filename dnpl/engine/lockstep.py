@@ -23,8 +23,10 @@ full collection, which comes each time that heap has grown by a quarter: about a
 K = 256. A run makes no cyclic garbage (an ended run's seat lets go of its greenlet and its closures), so the
 collector is paused within a step, what is alive after it is frozen (`gc.freeze`: left out of collections), and
 once as many runs as the batch held have ended since the last time, everything is unfrozen and collected once;
-nothing stays frozen after the last run ends, and a collector that was off stays off. Only when garbage is
-reclaimed changes, never what a run computes.
+nothing stays frozen after the last run ends, and a collector that was off stays off. Locksteps stepping in
+several threads at once (a Dask worker's) share the collector: it is back on when the last of them leaves its
+step, only a Lockstep stepping alone freezes, and what a host froze itself is never unfrozen. Only when garbage
+is reclaimed changes, never what a run computes.
 
 A run's wall-time limit (`--time-limit`) counts the time its own program ran plus its share of each batched step
 (the step's time over the runs in it), not the time it waited while the other runs ran theirs.
@@ -33,6 +35,7 @@ A run's wall-time limit (`--time-limit`) counts the time its own program ran plu
 from __future__ import annotations
 
 import gc
+import threading
 import time
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
@@ -126,6 +129,49 @@ class Handle(Generic[T]):
     seat: _Seat
 
 
+# The collector is the process's, and Locksteps may step in several threads at once (a Dask worker runs a task per
+# thread): the first one into a step turns the collector off and the last one out turns it back on, if it was on;
+# only a Lockstep stepping alone freezes, and only what a Lockstep froze is unfrozen (never what the host froze
+# itself, e.g. before a fork).
+_collector = threading.Lock()
+_stepping = 0  # Locksteps within a step, in every thread
+_was_enabled = False  # the collector's state when the first of them began
+_frozen = False  # the permanent generation holds what a Lockstep froze, and nothing a host froze
+
+
+def _pause_collector() -> None:
+    global _stepping, _was_enabled
+    with _collector:
+        if _stepping == 0:
+            _was_enabled = gc.isenabled()
+            gc.disable()
+        _stepping += 1
+
+
+def _restart_collector() -> None:
+    global _stepping
+    with _collector:
+        _stepping -= 1
+        if _stepping == 0 and _was_enabled:
+            gc.enable()
+
+
+def _freeze() -> None:
+    global _frozen
+    with _collector:
+        if _stepping == 1 and (_frozen or gc.get_freeze_count() == 0):
+            gc.freeze()
+            _frozen = True
+
+
+def _unfreeze() -> None:
+    global _frozen
+    with _collector:
+        if _frozen:
+            gc.unfreeze()
+            _frozen = False
+
+
 class Lockstep(Generic[T]):
     """Runs stepped in lockstep in this thread; see the module's docstring."""
 
@@ -154,8 +200,7 @@ class Lockstep(Generic[T]):
         An exception that escapes a run's `fn` is raised here (after the bench's other runs stop at their next
         control cycle, they stay suspended: the Lockstep is then unusable)."""
         new, self._new = self._new, []
-        collecting = gc.isenabled()
-        gc.disable()  # within a step the runs make no cyclic garbage; what they keep is frozen after it
+        _pause_collector()  # within a step the runs make no cyclic garbage; what they keep is frozen after it
         try:
             for handle, fn in new:
                 seat = handle.seat
@@ -167,11 +212,10 @@ class Lockstep(Generic[T]):
             ended, self._ended = self._ended, []
             self._collect(len(ended))
         except BaseException:
-            gc.unfreeze()
+            _unfreeze()
             raise
         finally:
-            if collecting:
-                gc.enable()
+            _restart_collector()
         return ended
 
     def _collect(self, ended: int) -> None:
@@ -179,13 +223,14 @@ class Lockstep(Generic[T]):
         self._largest = max(self._largest, self.running + ended)
         self._turnover += ended
         if self.running == 0:
-            gc.unfreeze()
+            _unfreeze()
+            self._turnover = self._largest = 0  # a batch started later counts from its own start
         elif self._turnover >= self._largest:
-            gc.unfreeze()
+            _unfreeze()
             gc.collect()
             self._turnover = self._largest = 0
         else:
-            gc.freeze()  # what the runs keep (and all else alive) out of the collector's walks
+            _freeze()  # what the runs keep (and all else alive) out of the collector's walks
 
     # -- inside a run ---------------------------------------------------------------------
 
