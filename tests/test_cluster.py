@@ -255,8 +255,7 @@ def test_a_scheduler_that_stops_answering_ends_the_sweep(scheduler_and_workers, 
     # A stopped scheduler (or one whose machine is cut off) keeps the connection open: only asking it tells.
     from dnpl.experiments.sweep import cluster
 
-    monkeypatch.setattr(cluster, "PING_S", 1.0)  # 5 s in use
-    monkeypatch.setattr(cluster, "SILENT_S", 3.0)  # 30 s in use
+    monkeypatch.setattr(cluster, "SILENT_S", 3.0)  # 30 s in use; the worker count is asked every ASK_S (2 s)
     address, _workers, scheduler = scheduler_and_workers
     progress, stopped = after_runs(20, lambda: scheduler.send_signal(signal.SIGSTOP))
     with pytest.raises(
@@ -265,7 +264,7 @@ def test_a_scheduler_that_stops_answering_ends_the_sweep(scheduler_and_workers, 
         dnpl.sweep(dnpl.load_source(SLOW_RUNS), 100000, seed=4, batch=1, progress=progress, scheduler=address)
     took = time.monotonic() - stopped[0]
     scheduler.send_signal(signal.SIGCONT)
-    assert took < 1 + 3 + 10 and caught.value.partial.completed >= 20
+    assert took < cluster.ASK_S + 3 + 10 and caught.value.partial.completed >= 20
 
 
 @pytest.mark.cluster

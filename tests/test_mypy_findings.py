@@ -23,8 +23,15 @@ class _Client:
     def run(self, fn, on_error):
         return {"tcp://worker:1": cluster.worker_version()}
 
-    def scheduler_info(self):
-        return {"workers": {"tcp://worker:1": {}}}
+    status = "running"
+
+    class scheduler:  # the scheduler's rpc: asked for its worker count
+        @staticmethod
+        def identity(n_workers=-1):
+            return {"n_workers": 1}
+
+    def sync(self, fn, *args, callback_timeout=None, **kwargs):
+        return fn(*args, **kwargs)
 
     def submit(self, *args, **kwargs):
         future = _Future(f"batch-{len(self.submitted)}")

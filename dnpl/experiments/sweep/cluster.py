@@ -17,10 +17,10 @@ from an `Ordered`, records back into it, so the summary, the rows and the progre
 - Ctrl-C (or SIGTERM/SIGHUP, made KeyboardInterrupt by the CLI) cancels the submitted futures.
 - A cluster lost mid-sweep ends it: the client's status is looked at every `POLL_S` while no batch
   finishes, so a scheduler whose connection closes (its process killed, its machine restarted) is
-  `ClusterLost` (exit 5, naming the address) within about a second; a scheduler that keeps its
-  connection open but is silent (stopped, its machine cut off) is pinged after `PING_S` without a
-  batch back and lost after `SILENT_S` without an answer; a scheduler left with no worker is lost
-  after `WORKERS_TIMEOUT_S`. The runs done so far stay released (their summary, their rows).
+  `ClusterLost` (exit 5, naming the address) within about a second; the scheduler is asked for its
+  worker count every `ASK_S`, each question bounded by `SILENT_S`, so one that keeps its connection
+  open but is silent (stopped, its machine cut off) is lost after at most `ASK_S` + `SILENT_S`; a
+  scheduler left with no worker is lost after `WORKERS_TIMEOUT_S`. The runs done so far stay released (their summary, their rows).
 - Connecting, the LocalCluster, and Dask's quiet logs: `dask_connect`.
 
 dask is imported only here and in `dask_connect`, only when a sweep is given a scheduler.
@@ -33,6 +33,7 @@ import pickle
 import re
 import shutil
 import tempfile
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Hashable
@@ -52,8 +53,9 @@ MAX_BATCH = 256
 IN_FLIGHT = 2  # batches per worker submitted at a time: one running, one waiting
 SOLO_ATTEMPTS = 3  # submissions of a run alone (each with one Dask retry) before it is a failed run
 POLL_S = 0.05  # while no batch finishes, the client's status is looked at this often
-PING_S = 5.0  # with no batch finished for this long, the scheduler is asked to answer
+ASK_S = 2.0  # the scheduler is asked for its worker count this often (workers join and leave)
 SILENT_S = 30.0  # a scheduler that does not answer for this long is lost (stopped, or its machine gone)
+CANCEL_S = 5.0  # a stopped sweep waits this long at most for its cancellation to reach the scheduler
 _ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-]*):[0-9]{1,5}")
 
 
@@ -141,9 +143,33 @@ def _check_workers(client: Client) -> None:
             )
 
 
-def _worker_count(client: Client) -> int:
-    """The workers the scheduler has (as the client last heard, every couple of seconds)."""
-    return len(client.scheduler_info().get("workers", {}))
+def _worker_count(client: Client, scheduler: str) -> int:
+    """The workers the scheduler has, asked of it now; a scheduler that does not answer within SILENT_S (stopped,
+    its machine cut off: the connection stays open) or whose connection closed is ClusterLost. (The client's
+    `scheduler_info()` would wait for ever on a stopped scheduler.)"""
+    rpc = client.scheduler
+    try:
+        if rpc is None:
+            raise OSError("the client has no connection to it")
+        identity = client.sync(rpc.identity, n_workers=0, callback_timeout=SILENT_S)
+        return int(identity["n_workers"])
+    except Exception as exc:
+        if client.status != "running":
+            raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)") from None
+        why = f"no answer within {SILENT_S:g} s" if isinstance(exc, TimeoutError) else f"{type(exc).__name__}: {exc}"
+        raise _lost(scheduler, f"{{what}} stopped answering ({why})") from None
+
+
+def _cancel(client: Client, futures: list[Future[Any]]) -> None:
+    """Cancel `futures` on the scheduler, waiting CANCEL_S at most (a stopped scheduler never answers)."""
+
+    def cancel() -> None:
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+
+    thread = threading.Thread(target=cancel, name="dnpl-dask-cancel", daemon=True)
+    thread.start()
+    thread.join(CANCEL_S)
 
 
 def _lost(scheduler: str, why: str) -> ClusterLost:
@@ -244,10 +270,10 @@ def _run(
 
     _check_workers(client)
     blobs = [pickle.dumps(job) for job in jobs]
-    workers = seen = max(1, _worker_count(client))
+    workers = seen = max(1, _worker_count(client, scheduler))
     saw(seen)
     order.window = max(order.window, 2 * IN_FLIGHT * workers * MAX_BATCH)  # enough to keep every worker busy
-    checked = staffed = heard = time.monotonic()  # workers last counted; last seen with a worker; last heard of
+    checked = staffed = time.monotonic()  # workers last counted; last seen with a worker
     batcher = _Batcher(order, lockstep)
     retry: deque[tuple[Task, int]] = deque()  # (task, attempts so far): single tasks of batches that failed as a whole
     # future's key → (future, its batch, attempts of a single task)
@@ -284,19 +310,6 @@ def _run(
         if client.status != "running":
             raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)")
 
-    def answers() -> None:
-        rpc = client.scheduler
-        try:
-            if rpc is None:
-                raise OSError("the client has no connection to it")
-            client.sync(rpc.identity, callback_timeout=SILENT_S)
-        except Exception as exc:
-            connected()
-            why = (
-                f"no answer within {SILENT_S:g} s" if isinstance(exc, TimeoutError) else f"{type(exc).__name__}: {exc}"
-            )
-            raise _lost(scheduler, f"{{what}} stopped answering ({why})") from None
-
     def finished(future: Future[Any], result: Any) -> None:
         _future, batch, attempts = flying.pop(future.key)
         if future.status == "finished":
@@ -328,13 +341,8 @@ def _run(
             for future, result in ready:
                 finished(future, result)
             now = time.monotonic()
-            if ready:
-                heard = now
-            elif now - heard > PING_S:  # a scheduler that is stopped or cut off keeps its connection open
-                answers()
-                heard = now = time.monotonic()
-            if now - checked > 2.0:  # workers join and leave
-                count, checked = _worker_count(client), now
+            if now - checked > ASK_S:  # workers join and leave; a stopped scheduler tells only when asked
+                count, checked = _worker_count(client, scheduler), now
                 if count:
                     staffed = now
                 elif now - staffed > WORKERS_TIMEOUT_S:
@@ -347,7 +355,6 @@ def _run(
     except ClusterLost:
         raise  # nothing to cancel on a scheduler that is gone
     except BaseException:
-        with contextlib.suppress(Exception):
-            client.cancel([f for f, _batch, _attempts in flying.values()])
+        _cancel(client, [f for f, _batch, _attempts in flying.values()])
         raise
     return seen

@@ -160,18 +160,29 @@ def _client_within(make: type[Client], scheduler: str) -> Client:
     configuration (TypeError), ws:// to a server that is not Dask's (WebSocketError) — is the same error."""
     got: list[Client] = []
     failed: list[BaseException] = []
+    lock = threading.Lock()
+    gave_up = threading.Event()  # a Client made after this is closed at once, not left connected
 
     def connect() -> None:
         try:
-            got.append(make(scheduler, timeout=CONNECT_TIMEOUT_S))
+            client = make(scheduler, timeout=CONNECT_TIMEOUT_S)
         except BaseException as exc:  # reported by the waiting thread
             failed.append(exc)
+            return
+        with lock:
+            if not gave_up.is_set():
+                got.append(client)
+                return
+        with contextlib.suppress(Exception):
+            client.close()
 
     thread = threading.Thread(target=connect, name="dnpl-dask-connect", daemon=True)
     thread.start()
     thread.join(CONNECT_TIMEOUT_S + 1.0)
-    if got:
-        return got[0]
+    with lock:
+        if got:
+            return got[0]
+        gave_up.set()
     why = (
         f"{type(failed[0]).__name__}: {failed[0]}"
         if failed
