@@ -354,9 +354,12 @@ def test_ctrl_c_between_the_banner_and_the_first_prompt_keeps_the_session(tmp_pa
     env = {"HOME": str(tmp_path), "PYTHONIOENCODING": "utf-8", "PYTHONPATH": str(Path(__file__).parent.parent)}
     t = Terminal([sys.executable, str(tmp_path / "slow_start.py")], env=env)
     try:
-        t.expect("[window]")
+        t.expect("[window]\r\n")
         t.write("\x03")  # Ctrl-C typed while the session starts: the terminal sends SIGINT at once
-        t.expect("dnp> ")  # the session survives it: its first prompt (the Ctrl-C's fresh prompt)
+        # The session survives it, and the Ctrl-C is delivered, not dropped: its fresh prompt comes on a line of its
+        # own (the interrupted input's newline), after the terminal's echo of it.
+        shown = t.expect("dnp> ")
+        assert "\r\n" in shown, shown
         time.sleep(0.3)  # readline waiting for input (see test_terminal_session)
         t.write("print(1)\n")
         assert "\r\n1\r\n" in t.expect("dnp> ")
