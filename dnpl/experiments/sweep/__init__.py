@@ -164,22 +164,15 @@ def execute(
     used, stopped, capped, lost = wanted, None, False, None
     try:
         with interrupting((signal.SIGINT,)):  # Ctrl-C never cuts a record in two (see signals); the CLI adds TERM, HUP
+            room = _fd_room(scheduler)  # the workers this process has descriptors for (None: no limit known)
+            if room is not None and room < wanted:
+                used, capped = max(1, room), True
             if scheduler is None:
-                from dnpl.experiments.sweep.pool import fd_room, run_pool
+                from dnpl.experiments.sweep.pool import run_pool
 
-                room = fd_room()
-                if room is not None and room < wanted:
-                    used, capped = max(1, room), True
                 used = run_pool(jobs, order, used, lockstep)
             else:
                 from dnpl.experiments.sweep.cluster import run_cluster
-
-                if scheduler == "local":
-                    from dnpl.experiments.sweep.dask_connect import local_fd_room
-
-                    room = local_fd_room()
-                    if room is not None and room < wanted:
-                        used, capped = max(1, room), True
 
                 def saw(workers: int) -> None:  # kept if the sweep is stopped midway
                     nonlocal used
@@ -192,6 +185,20 @@ def execute(
         lost = exc
     order.drain()
     return Execution(used, stopped, capped, lost)
+
+
+def _fd_room(scheduler: str | None) -> int | None:
+    """The worker processes the open-file limit leaves room for: the pool's, or a LocalCluster's; a remote
+    scheduler's workers use none of ours."""
+    if scheduler is None:
+        from dnpl.experiments.sweep.pool import fd_room
+
+        return fd_room()
+    if scheduler == "local":
+        from dnpl.experiments.sweep.dask_connect import local_fd_room
+
+        return local_fd_room()
+    return None
 
 
 @dataclass
