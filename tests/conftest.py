@@ -29,6 +29,10 @@ def pytest_configure(config):
     # signal is reset to its default in every child at exec.
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    # The hundreds of dnpl processes the tests start may write and reuse bytecode caches (__pycache__, ignored by
+    # git), as an installed dnpl has them: with PYTHONDONTWRITEBYTECODE set (some CI images and sandboxes set it)
+    # each would compile every module it imports again, about 0.1 s a start.
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 
 
 def pytest_report_header(config):

@@ -156,10 +156,17 @@ def _restart_collector() -> None:
             gc.enable()
 
 
+def _host_froze() -> bool:
+    """Does the permanent generation hold what the host froze? (`gc.get_freeze_count` walks it: asked once a
+    Lockstep.)"""
+    with _collector:
+        return not _frozen and gc.get_freeze_count() > 0
+
+
 def _freeze() -> None:
     global _frozen
     with _collector:
-        if _stepping == 1 and (_frozen or gc.get_freeze_count() == 0):
+        if _stepping == 1:
             gc.freeze()
             _frozen = True
 
@@ -184,6 +191,7 @@ class Lockstep(Generic[T]):
         self.running = 0
         self._turnover = 0  # runs ended since the last full collection
         self._largest = 0  # the most runs alive at once since then
+        self._may_freeze = not _host_froze()  # never mixed with what the host froze itself
 
     def start(self, fn: Callable[[World], T]) -> Handle[T]:
         """A run `fn(world)`, started at the next `step` (`world` builds its seat when it binds the rover)."""
@@ -229,7 +237,7 @@ class Lockstep(Generic[T]):
             _unfreeze()
             gc.collect()
             self._turnover = self._largest = 0
-        else:
+        elif self._may_freeze:
             _freeze()  # what the runs keep (and all else alive) out of the collector's walks
 
     # -- inside a run ---------------------------------------------------------------------
