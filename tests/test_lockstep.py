@@ -115,6 +115,7 @@ def test_runs_together_are_the_runs_alone(condition):
     assert together(PARKING, [(options, s) for s in seeds], size=2) == expected
 
 
+@pytest.mark.slow  # about 10 s: every world at several sizes
 def test_worlds_mixed_in_one_lockstep_and_any_size():
     """Every condition's runs in one lockstep (benches by world: with and without sonar, UKF and dead reckoning),
     joining and leaving at different times, at K = 1, 5 and 32: each run is its run alone."""

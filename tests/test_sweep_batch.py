@@ -136,6 +136,7 @@ def test_a_report_with_a_batch_on_two_jobs_is_the_report_of_batch_1(capsys, tmp_
     assert written["3"] == written["1"]
 
 
+@pytest.mark.slow  # about 7 s: report cells of four sonar worlds
 def test_cells_of_different_sonar_worlds_share_a_worker_in_batches():
     # The report's sonar worlds in one worker's lockstep: a specular world (an incidence limit) and the plain one
     # need benches of their own (they once shared one, and every run of the specular cells failed to run).
