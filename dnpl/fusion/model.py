@@ -61,7 +61,7 @@ def wrap(a: FloatArray) -> FloatArray:
     """Angles (rad, scalar or array) wrapped to (−π, π]: π − ((π − a) mod 2π).
 
     When every π − a already lies in [0, 2π) the remainder is that number itself (fmod is exact), so a large
-    array skips numpy's slow float remainder: the same bits (tests/test_fusion_core.py checks the edges)."""
+    array skips numpy's slow float remainder: the same bits (tests/test_fusion_fast.py checks the edges)."""
     t = np.pi - a
     if getattr(t, "size", 0) >= _WRAP_FAST_MIN and t.min() >= 0.0 and t.max() < _TWO_PI:  # NaN: not taken
         return np.pi - t

@@ -404,14 +404,13 @@ def sweep(
         done.fd_capped,
         None if done.lost is None else done.lost.message,
     )
+    finished = result.completed + result.failed_to_run
     if done.lost is not None:
-        finished = result.completed + result.failed_to_run
         where = f" and in {out}" if out else ""
         done.lost.notes.insert(0, f"{finished:,} of {runs:,} runs were done: they are in the summary{where}")
         done.lost.partial = result
         raise done.lost
     if done.stopped is not None and on_interrupt == "raise":
-        finished = result.completed + result.failed_to_run
         raise Interrupted(done.stopped, result, f"dnpl.sweep stopped after {finished:,} of {runs:,} runs")
     return result
 

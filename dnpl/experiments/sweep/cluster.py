@@ -154,8 +154,7 @@ def _worker_count(client: Client, scheduler: str) -> int:
         identity = client.sync(rpc.identity, n_workers=0, callback_timeout=SILENT_S)
         return int(identity["n_workers"])
     except Exception as exc:
-        if client.status != "running":
-            raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)") from None
+        _connected(client, scheduler)
         why = f"no answer within {SILENT_S:g} s" if isinstance(exc, TimeoutError) else f"{type(exc).__name__}: {exc}"
         raise _lost(scheduler, f"{{what}} stopped answering ({why})") from None
 
@@ -172,10 +171,18 @@ def _cancel(client: Client, futures: list[Future[Any]]) -> None:
     thread.join(CANCEL_S)
 
 
+def _connected(client: Client, scheduler: str) -> None:
+    """ClusterLost if the client's connection to the scheduler closed. Dask cancels every future when it closes,
+    then tries to reconnect (its client's timeout, 10 s) and closes: the work in flight is gone either way."""
+    if client.status != "running":
+        raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)") from None
+
+
 def _lost(scheduler: str, why: str) -> ClusterLost:
+    """The error naming the address; `why` says what happened to "{what}" (the scheduler), and may quote Dask."""
     what = "the LocalCluster's scheduler" if scheduler == "local" else "the Dask scheduler"
     return ClusterLost(
-        f"--scheduler {scheduler}: {why.format(what=what)}",
+        f"--scheduler {scheduler}: {why.replace('{what}', what)}",
         notes=["run it again when the cluster is back"],
     )
 
@@ -304,12 +311,6 @@ def _run(
             flying[future.key] = (future, batch, attempts)  # attempts None: a batch of the order
             done.add(future)
 
-    def connected() -> None:
-        # Dask cancels every future when the connection to the scheduler closes, then tries to reconnect (its
-        # client's timeout, 10 s) and closes: the work in flight is gone either way.
-        if client.status != "running":
-            raise _lost(scheduler, "lost {what} mid-sweep (the connection to it closed)")
-
     def finished(future: Future[Any], result: Any) -> None:
         _future, batch, attempts = flying.pop(future.key)
         if future.status == "finished":
@@ -318,7 +319,7 @@ def _run(
             for position, record in records:
                 order.put(position, record)
             return
-        connected()  # a future cancelled with the connection is no failed batch
+        _connected(client, scheduler)  # a future cancelled with the connection is no failed batch
         if attempts is None:
             retry.extend((task, 0) for task in batch)  # find the run that fails: each alone
         elif attempts + 1 < SOLO_ATTEMPTS:
@@ -336,7 +337,7 @@ def _run(
         while flying:
             ready = done.next_batch(block=False)
             if not ready:
-                connected()
+                _connected(client, scheduler)
                 time.sleep(POLL_S)
             for future, result in ready:
                 finished(future, result)

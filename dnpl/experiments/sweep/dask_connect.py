@@ -67,12 +67,9 @@ def quiet() -> Iterator[None]:
 
 def local_fd_room() -> int | None:
     """How many LocalCluster workers the open-file limit leaves room for now (None: no limit)."""
-    from dnpl.experiments.sweep.pool import fd_limit, open_fds
+    from dnpl.experiments.sweep.pool import fd_room
 
-    soft = fd_limit()
-    if soft is None:
-        return None
-    return max(0, (soft - open_fds() - LOCAL_FD_BASE) // LOCAL_FDS_PER_WORKER)
+    return fd_room(LOCAL_FD_BASE, LOCAL_FDS_PER_WORKER)
 
 
 @contextlib.contextmanager

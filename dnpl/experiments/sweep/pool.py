@@ -39,7 +39,7 @@ NO_PDEATHSIG_HOOK = "DNPL_SWEEP_NO_PDEATHSIG"  # test hook: rely on the closed p
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
-def open_fds() -> int:
+def _open_fds() -> int:
     for folder in ("/proc/self/fd", "/dev/fd"):
         try:
             return len(os.listdir(folder))
@@ -48,22 +48,17 @@ def open_fds() -> int:
     return FD_RESERVE
 
 
-def fd_limit() -> int | None:
-    """The soft open-file limit (RLIMIT_NOFILE; None: none)."""
+def fd_room(reserve: int = FD_RESERVE, per_worker: int = FDS_PER_WORKER) -> int | None:
+    """How many workers the open-file limit leaves room for now, `reserve` descriptors kept and `per_worker` for
+    each (the pool's by default; None: no limit)."""
     try:
         import resource
     except ImportError:  # not POSIX
         return None
     soft, _hard = resource.getrlimit(resource.RLIMIT_NOFILE)
-    return None if soft == resource.RLIM_INFINITY else soft
-
-
-def fd_room() -> int | None:
-    """How many workers the open-file limit leaves room for now (None: no limit)."""
-    soft = fd_limit()
-    if soft is None:
+    if soft == resource.RLIM_INFINITY:
         return None
-    return max(0, (soft - open_fds() - FD_RESERVE) // FDS_PER_WORKER)
+    return max(0, (soft - _open_fds() - reserve) // per_worker)
 
 
 def _die_with_parent(parent_pid: int) -> None:
